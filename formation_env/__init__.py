@@ -1,0 +1,67 @@
+"""formation_env — leader-follower formation control of sonar-equipped unicycle robots.
+
+Quick use::
+
+    import formation_env
+    env = formation_env.parallel_env(scenario="fujimori2018_large_obstacle", render_mode="rgb_array")
+    obs, infos = env.reset(seed=0)
+
+The simulation core (``world``, ``kinematics``, ``geometry``, ``sonar``, ``odometry``,
+``formation``, ``metrics``, ``rewards``, ``observations``) imports no RL library; the env shell
+uses PettingZoo/Gymnasium; SB3/torch are optional extras (``pip install formation-env[rl]``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from formation_env.config import ScenarioConfig, list_scenarios, load_scenario
+from formation_env.errors import (
+    ConfigError,
+    DependencyNotInstalled,
+    FormationEnvError,
+    InvalidActionError,
+    ResetNeededError,
+    ScenarioError,
+    ScenarioFileError,
+    UnknownAgentError,
+)
+from formation_env.robots import list_robot_models
+from formation_env.types import FormationChange, LeaderBroadcast, SensorPacket, TrajectoryState
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigError", "DependencyNotInstalled", "FormationChange", "FormationEnvError", "InvalidActionError",
+    "LeaderBroadcast", "ResetNeededError", "ScenarioConfig", "ScenarioError", "ScenarioFileError",
+    "SensorPacket", "TrajectoryState", "UnknownAgentError", "env", "list_robot_models", "list_scenarios",
+    "load_scenario", "parallel_env", "raw_env", "run_episode", "__version__",
+]
+
+
+def parallel_env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:
+    """The PettingZoo ParallelEnv (:class:`formation_env.env.FormationParallelEnv`)."""
+    from formation_env.env import FormationParallelEnv
+
+    return FormationParallelEnv(scenario, render_mode=render_mode, **overrides)
+
+
+def raw_env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:
+    """The AEC version without wrappers (PettingZoo's parallel_to_aec conversion)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides))
+
+
+def env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:
+    """The AEC version with PettingZoo's order-enforcing wrapper."""
+    from pettingzoo.utils import wrappers
+
+    return wrappers.OrderEnforcingWrapper(raw_env(scenario, render_mode=render_mode, **overrides))
+
+
+def run_episode(*args: Any, **kwargs: Any) -> Any:
+    """Run one scripted episode; see :func:`formation_env.episode.run_episode`."""
+    from formation_env.episode import run_episode as _run
+
+    return _run(*args, **kwargs)

@@ -1,0 +1,293 @@
+"""The PettingZoo ``ParallelEnv`` shell over the batched core (B = 1)."""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from formation_env import geometry, metrics, rewards
+from formation_env.config import ScenarioConfig, load_scenario
+from formation_env.errors import InvalidActionError, ResetNeededError, UnknownAgentError
+from formation_env.validation import validate_action, validate_seed
+from formation_env.observations import build_observations, build_packets, observation_layout
+from formation_env.types import FormationChange, SensorPacket
+from formation_env.world import (
+    WorldParams,
+    WorldState,
+    apply_formation_change,
+    compile_world,
+    reset_world,
+    step_world,
+)
+
+RENDER_MODES = ("human", "rgb_array")
+
+
+class FormationParallelEnv(ParallelEnv):
+    """Leader-follower formation control of sonar-equipped unicycle robots (PettingZoo Parallel API).
+
+    One formation leader (``leader_0``) and N-1 followers (``follower_0`` ...) drive a batched
+    NumPy simulation (B = 1 here; :class:`formation_env.vector.BatchedFormationEnv` runs B > 1 on the
+    same core). Robots are unicycles (Fujimori Eq. 1) with speed and acceleration limits; they sense
+    with sonar rings whose cones hit obstacles, arena walls and other robots; each robot knows its own
+    pose only through its estimator (ground truth, wheel odometry or EKF, per scenario).
+
+    **Action space** (every agent): ``Box(-1, 1, (2,), float32)`` — normalised (v / v_max,
+    omega / omega_max) of that robot; values outside [-1, 1] are clipped, NaN/inf raise.
+
+    **Observation space** (every agent, identical): ``Box(low, high, (D,), float32)``
+
+    ===============  =====  ===============================================================
+    component        size   meaning
+    ===============  =====  ===============================================================
+    sonar_ranges     8      reading / range_max (m / m), 0 in padded slots (Pioneer-1 has 7)
+    sonar_valid      8      1 = real transducer, 0 = padding
+    sonar_fired      8      1 = fired this step (sequential firing: 2-3 of 7-8 per 0.1 s)
+    velocity         2      measured v / v_max, omega / omega_max
+    is_leader        1      1 for ``leader_0``
+    reference        5      offset (x, y) / L [m / m], d_ref / L, cos gamma_ref, sin gamma_ref
+    pose             4      (opt.) own estimate: (x - cx) / hx, (y - cy) / hy, cos theta, sin theta
+    goal             3      (opt.) goal in own body frame / L, has-goal flag
+    leader           7      (opt., needs communication) leader broadcast relative to own estimate
+    ===============  =====  ===============================================================
+
+    L = ``observation.position_scale`` (default the arena diagonal, m). The sensor packet the
+    vector is built from is in ``infos[agent]["packet"]`` (:class:`~formation_env.types.SensorPacket`)
+    for scripted policies; ground truth is only in ``infos[agent]["privileged"]``.
+
+    **Rewards** (see :mod:`formation_env.rewards`): a follower's return with shaping off equals
+    -(w_mde * MDE_sq + w_max * MAX) over the pairs it is responsible for, minus collision penalties
+    (MDE normalised by the fixed horizon max_cycles * dt). The leader earns goal progress, minus
+    trajectory tracking error and collision penalties. ``infos[agent]["reward_terms"]`` holds the
+    named terms summing to the reward.
+
+    **Episode end**: a collision (``collision: terminate``) or reaching the goal
+    (``task.terminate_on_goal``) terminates all agents; ``max_cycles`` or the end of the leader's
+    trajectory truncates all agents. ``agents`` is then empty; the final ``infos[agent]["metrics"]``
+    holds the episode summary (``mde`` RMS m, ``mde_sq`` m^2, ``max`` m, ``collisions``, ...).
+    ``step`` before ``reset`` or after the end raises :class:`ResetNeededError`.
+
+    **Arguments**: ``scenario`` — packaged name (``formation_env.list_scenarios()``), YAML path,
+    mapping or ScenarioConfig; ``render_mode`` — None, ``"rgb_array"`` or ``"human"``;
+    ``**overrides`` — validated scenario overrides (``max_cycles``, ``n_followers``,
+    ``pose_source``, ``noise_scale``, ``sonar={...}``, ...).
+
+    **Version history**: v0 — initial release.
+    """
+
+    metadata = {"name": "formation_v0", "render_modes": list(RENDER_MODES), "render_fps": 10, "is_parallelizable": True}
+
+    def __init__(self, scenario: str | Path | Mapping[str, Any] | ScenarioConfig = "fujimori2018_large_obstacle",
+                 render_mode: str | None = None, **overrides: Any) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
+        self.config = load_scenario(scenario, **overrides)
+        self.params: WorldParams = compile_world(self.config)
+        self.render_mode = render_mode
+        self.possible_agents = list(self.params.agents)
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.layout = observation_layout(self.params)
+        self._obs_space = spaces.Box(self.layout.low, self.layout.high, dtype=np.float32)
+        self._act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
+        self.action_spaces = {a: self._act_space for a in self.possible_agents}
+        n = self.params.n_robots
+        self.state_space = spaces.Box(-np.inf, np.inf, shape=(n * 5,), dtype=np.float32)
+        self._rng = np.random.default_rng()
+        self._world: WorldState | None = None
+        self._done = True
+        self._trails: deque[np.ndarray] = deque(maxlen=600)
+        self._renderer = None
+        self._window = None
+        self.np_random_seed: int | None = None
+
+    # -- PettingZoo API ---------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return self._act_space
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        seed = validate_seed(seed)
+        if options:
+            raise ValueError(f"reset options are not supported, got keys {sorted(options)}")
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            self.np_random_seed = seed
+        self._world = reset_world(self.params, self._rng, batch=1)
+        self._rewards_sum = np.zeros(self.params.n_robots)
+        self._done = False
+        self.agents = list(self.possible_agents)
+        self._trails.clear()
+        self._trails.append(self._world.pose[0, :, :2].copy())
+        obs = self._observations()
+        infos = self._infos(None, None)
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if self._world is None or self._done:
+            raise ResetNeededError("step() called before reset() or after the episode ended; call reset()")
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict[str, array-like], got {type(actions).__name__}")
+        batch_actions = np.zeros((1, self.params.n_robots, 2))
+        for agent, action in actions.items():
+            if agent not in self._index or agent not in self.agents:
+                raise UnknownAgentError(f"unknown agent {agent!r}; live agents: {self.agents}")
+            batch_actions[0, self._index[agent]] = validate_action(agent, action)
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise InvalidActionError(f"actions are missing for live agent(s) {missing}")
+        prev = self._world
+        self._world = step_world(self.params, prev, batch_actions, self._rng)
+        reward, terms = rewards.compute_rewards(self.params, prev, self._world)
+        self._rewards_sum += reward[0]
+        self._trails.append(self._world.pose[0, :, :2].copy())
+        term = bool(self._world.terminated[0])
+        trunc = bool(self._world.truncated[0])
+        obs = self._observations()
+        infos = self._infos(reward, terms)
+        rew = {a: float(reward[0, i]) for i, a in enumerate(self.possible_agents)}
+        terminations = dict.fromkeys(self.possible_agents, term)
+        truncations = dict.fromkeys(self.possible_agents, trunc)
+        if term or trunc:
+            summary = metrics.episode_summary(self.params, self._world, 0)
+            ret_metric = rewards.metric_return(self.params, self._world)[0]
+            for i, a in enumerate(self.possible_agents):
+                infos[a]["metrics"] = {**summary, "return": float(self._rewards_sum[i]),
+                                       "return_metric": float(ret_metric[i])}
+            self._done = True
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rew, terminations, truncations, infos
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            import warnings
+
+            warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'",
+                          stacklevel=2)
+            return None
+        if self._world is None:
+            raise ResetNeededError("render() called before reset()")
+        from formation_env import render as render_mod
+
+        if self._renderer is None:
+            self._renderer = render_mod.Renderer()
+        frame = self._renderer.draw(self.render_view())
+        if self.render_mode == "human":
+            if self._window is None:
+                self._window = render_mod.HumanWindow()
+            self._window.show(frame)
+            return None
+        return frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    def state(self) -> np.ndarray:
+        """Global state: true (x, y, cos theta, sin theta, v) of every robot, float32."""
+        if self._world is None:
+            raise ResetNeededError("state() called before reset()")
+        p = self._world.pose[0]
+        s = np.stack([p[:, 0], p[:, 1], np.cos(p[:, 2]), np.sin(p[:, 2]), self._world.command[0, :, 0]], -1)
+        return s.reshape(-1).astype(np.float32)
+
+    # -- extras ----------------------------------------------------------------------------
+    @property
+    def world(self) -> WorldState:
+        """The current core state (B = 1). Read it; never mutate it."""
+        if self._world is None:
+            raise ResetNeededError("the env has not been reset yet")
+        return self._world
+
+    def packets(self) -> dict[str, SensorPacket]:
+        """Current sensor packets of all robots (also in ``infos[agent]["packet"]``)."""
+        return build_packets(self.params, self.world, 0)
+
+    def set_formation(self, change: FormationChange) -> None:
+        """Change a follower's leader and reference now (Form Change); metrics follow."""
+        self._world = apply_formation_change(self.params, self.world, change)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise UnknownAgentError(f"unknown agent {agent!r}; agents: {self.possible_agents}")
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        obs = build_observations(self.params, self._world, self.layout)[0]
+        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+
+    def _infos(self, reward: np.ndarray | None, terms: dict | None) -> dict[str, dict]:
+        w = self._world
+        packets = build_packets(self.params, w, 0)
+        current = {k: float(v[0]) for k, v in metrics.step_metrics(self.params, w).items()}
+        infos = {}
+        for i, a in enumerate(self.possible_agents):
+            info = {
+                "packet": packets[a],
+                "privileged": {"true_pose": w.pose[0, i].copy()},
+                "step_metrics": current,
+            }
+            if terms is not None:
+                info["reward_terms"] = {k: float(v[0, i]) for k, v in terms.items()}
+            infos[a] = info
+        return infos
+
+    def render_view(self, world: int = 0, text: tuple[str, ...] = ()) -> Any:
+        """A :class:`formation_env.render.RenderView` of the current state."""
+        from formation_env.render import RenderView
+
+        p, w, b = self.params, self._world, world
+        pose = w.pose[b]
+        boxes = geometry.body_boxes(w.pose[b:b + 1], p.half_length, p.half_width, p.center_offset)[0]
+        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        mx, my = p.sonar.mount_xy[..., 0], p.sonar.mount_xy[..., 1]
+        origins = np.stack([pose[:, None, 0] + c[:, None] * mx - s[:, None] * my,
+                            pose[:, None, 1] + s[:, None] * mx + c[:, None] * my], -1)
+        lead = w.leader[b]
+        targets = np.full((p.n_robots, 2), np.nan)
+        has = lead >= 0
+        lp = pose[np.where(has, lead, 0)]
+        off = w.offset[b]
+        lc, ls = np.cos(lp[:, 2]), np.sin(lp[:, 2])
+        targets[has] = np.stack([lp[:, 0] + lc * off[:, 0] - ls * off[:, 1],
+                                 lp[:, 1] + ls * off[:, 0] + lc * off[:, 1]], -1)[has]
+        a = p.config.arena
+        sc = w.scene
+        goal = w.goal[b] if np.all(np.isfinite(w.goal[b])) else None
+        ref_path = None
+        if p.trajectory is not None:
+            horizon = min(p.trajectory.duration, p.horizon)
+            ref_path = p.trajectory.states(np.linspace(0.0, horizon, 400))["pose"][:, :2]
+        cur = metrics.step_metrics(p, w)
+        lines = (f"max |dl| {cur['max_abs_pair_error'][b] * 1000:.0f} mm  collisions {int(cur['collisions'][b])}",
+                 *text)
+        n_walls = 4 if a.walls else 0
+        return RenderView(
+            arena=(a.x_min, a.x_max, a.y_min, a.y_max),
+            circles=sc.circles[b], ellipses=sc.ellipses[b], polygons=sc.polygons[b],
+            segments=sc.segments[b][: sc.segments.shape[1] - n_walls],
+            agents=tuple(p.agents), boxes=boxes, poses=pose, estimated_poses=w.estimator.estimate[b],
+            sonar_origins=origins, sonar_angles=pose[:, None, 2] + p.sonar.mount_angle,
+            sonar_ranges=w.sonar_ranges[b], sonar_fired=w.sonar_fired[b], sonar_valid=p.sonar.valid,
+            range_max=p.sonar.range_max, cone_width=p.sonar.cone_width, goal=goal,
+            goal_tolerance=p.config.task.goal_tolerance, formation_targets=targets, leader_of=lead,
+            trails=np.asarray(self._trails), time=float(w.step[b] * p.dt), text=lines, reference_path=ref_path,
+        )

@@ -1,0 +1,200 @@
+"""Run one scripted episode and log it: :func:`run_episode` and :class:`EpisodeLog`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from formation_env.config import load_scenario
+from formation_env.errors import ConfigError
+from formation_env.policies import Policy, make
+
+
+@dataclass
+class EpisodeLog:
+    """Arrays over one episode. States have T + 1 rows (row 0 = after reset); per-step data T rows.
+
+    Attributes:
+        agents: agent ids (index = robot index). dt: control period [s].
+        time: (T+1,) [s]. true_pose, est_pose: (T+1, N, 3) [m, m, rad].
+        sonar_ranges: (T+1, N, S) [m]; sonar_fired: (T+1, N, S) bool.
+        leader_index: (T+1, N) (-1 = formation leader); reference_offset: (T+1, N, 2) [m];
+        shape_code: (T+1, N). pair_error: (T+1, N, N) Delta l_ij [m].
+        actions: (T, N, 2) normalised; commands: (T, N, 2) executed (v [m/s], omega [rad/s]).
+        rewards: (T, N). status: T dicts agent -> policy status. events: (time [s], agent, text).
+    """
+
+    agents: tuple[str, ...]
+    dt: float
+    time: np.ndarray
+    true_pose: np.ndarray
+    est_pose: np.ndarray
+    sonar_ranges: np.ndarray
+    sonar_fired: np.ndarray
+    leader_index: np.ndarray
+    reference_offset: np.ndarray
+    shape_code: np.ndarray
+    pair_error: np.ndarray
+    actions: np.ndarray
+    commands: np.ndarray
+    rewards: np.ndarray
+    status: list[dict[str, dict[str, Any]]] = field(default_factory=list)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+
+    def to_records(self) -> list[dict[str, Any]]:
+        """Tidy rows: one per (step, agent) with time, poses, command, sonar and policy status."""
+        rows = []
+        for k in range(len(self.time)):
+            for i, agent in enumerate(self.agents):
+                row: dict[str, Any] = {
+                    "step": k, "time": float(self.time[k]), "agent": agent,
+                    "x": float(self.true_pose[k, i, 0]), "y": float(self.true_pose[k, i, 1]),
+                    "theta": float(self.true_pose[k, i, 2]),
+                    "x_est": float(self.est_pose[k, i, 0]), "y_est": float(self.est_pose[k, i, 1]),
+                    "theta_est": float(self.est_pose[k, i, 2]),
+                    "leader": int(self.leader_index[k, i]), "shape_code": int(self.shape_code[k, i]),
+                }
+                if k > 0:
+                    row.update(v=float(self.commands[k - 1, i, 0]), omega=float(self.commands[k - 1, i, 1]),
+                               reward=float(self.rewards[k - 1, i]))
+                    for key, value in self.status[k - 1].get(agent, {}).items():
+                        if isinstance(value, (int, float, str, bool, np.integer, np.floating)):
+                            row[f"status_{key}"] = value.item() if hasattr(value, "item") else value
+                for s, r in enumerate(self.sonar_ranges[k, i]):
+                    row[f"sonar_{s}"] = float(r)
+                rows.append(row)
+        return rows
+
+
+@dataclass
+class EpisodeResult:
+    """What :func:`run_episode` returns: the episode summary, the log and optional frames."""
+
+    metrics: dict[str, Any]
+    log: EpisodeLog
+    frames: list[np.ndarray] | None = None
+
+
+def _resolve(spec: Any, agent: str, params: Mapping[str, Any]) -> Policy:
+    if isinstance(spec, str):
+        kwargs = dict(params.get(agent, params.get(spec, {})))
+        return make(spec, **kwargs)
+    if isinstance(spec, Policy):
+        return spec
+    raise ConfigError(f"policy for {agent} must be a registered name or a Policy, got {type(spec).__name__}")
+
+
+def run_episode(
+    scenario: Any = "fujimori2018_large_obstacle",
+    policies: str | Policy | Mapping[str, str | Policy] | None = None,
+    *,
+    leader_policy: str | Policy | None = None,
+    seed: int = 0,
+    policy_params: Mapping[str, Mapping[str, Any]] | None = None,
+    record_frames: bool = False,
+    frame_every: int = 1,
+    **overrides: Any,
+) -> EpisodeResult:
+    """Run one episode with scripted policies and return its metrics and per-step log.
+
+    Args:
+        scenario: packaged name, YAML path, mapping or ScenarioConfig.
+        policies: one name/Policy for every follower, or a mapping agent -> name/Policy (may also
+            name ``leader_0``); ``None`` uses the scenario's ``task.follower_policy``.
+        leader_policy: the leader's policy; ``None`` uses ``task.leader_policy``.
+        seed: the env seed (every random draw, the policies' generators included, follows it).
+        policy_params: keyword arguments per agent id or per policy name.
+        record_frames: collect rgb frames every ``frame_every`` steps.
+        **overrides: validated scenario overrides (``max_cycles``, ``pose_source``, ...).
+
+    Returns:
+        :class:`EpisodeResult` with ``metrics`` (the episode summary plus per-agent ``returns``),
+        ``log`` (:class:`EpisodeLog`) and ``frames``.
+    """
+    from formation_env.env import FormationParallelEnv
+
+    cfg = load_scenario(scenario, **overrides)
+    env = FormationParallelEnv(cfg, render_mode="rgb_array" if record_frames else None)
+    params = dict(policy_params or {})
+    agents = env.possible_agents
+    chosen: dict[str, Any] = {}
+    if isinstance(policies, Mapping):
+        unknown = sorted(set(policies) - set(agents))
+        if unknown:
+            raise ConfigError(f"policies name unknown agent(s) {unknown}; agents: {agents}")
+        chosen.update(policies)
+    follower_default = policies if policies is not None and not isinstance(policies, Mapping) else cfg.task.follower_policy
+    for a in agents[1:]:
+        chosen.setdefault(a, follower_default)
+    chosen.setdefault(agents[0], leader_policy if leader_policy is not None else cfg.task.leader_policy)
+    if leader_policy is not None:
+        chosen[agents[0]] = leader_policy
+    controllers = {a: _resolve(chosen[a], a, params) for a in agents}
+
+    obs, infos = env.reset(seed=seed)
+    policy_rng = np.random.default_rng([seed, 1])
+    for a in agents:
+        controllers[a].reset(infos[a]["packet"], np.random.default_rng(policy_rng.integers(2**63)))
+    w = env.world
+    rec = {k: [] for k in ("time", "true_pose", "est_pose", "sonar_ranges", "sonar_fired", "leader_index",
+                           "reference_offset", "shape_code", "pair_error")}
+
+    def snapshot() -> None:
+        w = env.world
+        rec["time"].append(float(w.step[0] * env.params.dt))
+        rec["true_pose"].append(w.pose[0].copy())
+        rec["est_pose"].append(w.estimator.estimate[0].copy())
+        rec["sonar_ranges"].append(w.sonar_ranges[0].copy())
+        rec["sonar_fired"].append(w.sonar_fired[0].copy())
+        rec["leader_index"].append(w.leader[0].copy())
+        rec["reference_offset"].append(w.offset[0].copy())
+        rec["shape_code"].append(w.shape_code[0].copy())
+        rec["pair_error"].append(w.pair_error[0].copy())
+
+    snapshot()
+    actions_log, commands_log, rewards_log, status_log, events = [], [], [], [], []
+    frames = [env.render()] if record_frames else None
+    final_infos = infos
+    while env.agents:
+        actions = {a: controllers[a].act(infos[a]["packet"]) for a in env.agents}
+        status_log.append({a: controllers[a].status() for a in agents})
+        obs, rew, term, trunc, infos = env.step(actions)
+        w = env.world
+        actions_log.append(np.array([actions[a] for a in agents], dtype=np.float64))
+        commands_log.append(w.command[0].copy())
+        rewards_log.append(np.array([rew[a] for a in agents]))
+        if env.agents:
+            changed = False
+            for a in agents:
+                change = controllers[a].formation_request()
+                if change is not None:
+                    env.set_formation(change)
+                    changed = True
+                    events.append((float(w.step[0] * env.params.dt), change.follower,
+                                   f"formation change: follows {change.leader} (shape {change.shape_code})"))
+            if changed:  # the packets must show the new leader/reference
+                infos = {a: {**infos[a], "packet": p} for a, p in env.packets().items()}
+        snapshot()
+        if record_frames and (len(actions_log) % frame_every == 0 or not env.agents):
+            frames.append(env.render())
+        final_infos = infos
+    env.close()
+    log = EpisodeLog(
+        agents=tuple(agents), dt=env.params.dt,
+        **{k: np.asarray(v) for k, v in rec.items()},
+        actions=np.asarray(actions_log).reshape(-1, len(agents), 2),
+        commands=np.asarray(commands_log).reshape(-1, len(agents), 2),
+        rewards=np.asarray(rewards_log).reshape(-1, len(agents)),
+        status=status_log, events=events,
+    )
+    summary = dict(final_infos[agents[0]]["metrics"])
+    summary.pop("return", None)
+    summary.pop("return_metric", None)
+    summary["returns"] = {a: float(final_infos[a]["metrics"]["return"]) for a in agents}
+    summary["policies"] = {a: getattr(controllers[a], "name", type(controllers[a]).__name__) for a in agents}
+    summary["seed"] = seed
+    summary["scenario"] = cfg.name
+    return EpisodeResult(metrics=summary, log=log, frames=frames)

@@ -1,0 +1,88 @@
+"""Formation metrics of Recker et al. (Eq. 25-26), from ground truth, and episode summaries.
+
+    Delta l_ij(t) = l~_ij - l_ij(t)                 (nominal minus actual distance, m)
+    MDE_sq_ij     = (1/T) sum_t Delta l_ij(t)^2 dt   (mean square, m^2; Recker Eq. 26)
+    MDE_ij        = sqrt(MDE_sq_ij)                  (RMS, m; what the paper tabulates in mm, typo R8)
+    MAX_ij        = max_t |Delta l_ij(t)|            (m)
+
+``T`` is the elapsed episode time. The reward (see :mod:`formation_env.rewards`) normalises the
+squared-error sum by the fixed horizon ``T_h = max_cycles * dt`` instead, so that an early end
+does not change its scale; ``mde_sq_horizon`` reports that quantity, and for an episode that runs
+its full length the two coincide. Summary scalars average MDE over all pairs i < j and take the
+maximum of MAX over all pairs.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from formation_env.world import WorldParams, WorldState
+
+
+def pair_mask(n: int) -> np.ndarray:
+    """(N, N) bool mask of the unordered pairs i < j."""
+    return np.triu(np.ones((n, n), dtype=bool), 1)
+
+
+def mde_matrices(params: WorldParams, state: WorldState) -> dict[str, np.ndarray]:
+    """Per-pair matrices (B, N, N): ``mde_sq`` [m^2], ``mde`` (RMS) [m], ``max`` [m], ``mde_sq_horizon`` [m^2]."""
+    elapsed = np.maximum(state.step, 1)[:, None, None] * params.dt
+    mde_sq = state.sq_error_sum / elapsed
+    return {
+        "mde_sq": mde_sq,
+        "mde": np.sqrt(mde_sq),
+        "max": state.max_error,
+        "mde_sq_horizon": state.sq_error_sum / params.horizon,
+    }
+
+
+def step_metrics(params: WorldParams, state: WorldState) -> dict[str, np.ndarray]:
+    """Current values for ``infos`` (each (B,)): worst |Delta l| now, running MDE/MAX, collisions, clearance."""
+    mask = pair_mask(params.n_robots)
+    mats = mde_matrices(params, state)
+    return {
+        "max_abs_pair_error": np.abs(state.pair_error)[:, mask].max(-1),
+        "mde": mats["mde"][:, mask].mean(-1),
+        "max": mats["max"][:, mask].max(-1),
+        "collisions": state.robot_collision_events + state.obstacle_collision_events,
+        "min_clearance": state.min_clearance,
+    }
+
+
+def episode_summary(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, Any]:
+    """The episode summary of one world as plain Python values (what ``infos[a]["metrics"]`` holds).
+
+    Keys: ``mde`` (mean over pairs of RMS, m), ``mde_sq`` (mean over pairs of mean square, m^2),
+    ``mde_sq_horizon`` (m^2, normalised by the fixed horizon), ``max`` (m), the full (N, N) matrices
+    ``mde_matrix`` / ``mde_sq_matrix`` / ``max_matrix`` (symmetric, lists), ``collisions``,
+    ``robot_collisions``, ``obstacle_collisions``, ``min_clearance`` (m), ``goal_reached``,
+    ``time_to_goal`` (s or None), ``episode_time`` (s), ``steps``.
+    """
+    n = params.n_robots
+    mask = pair_mask(n)
+    mats = {k: v[world] for k, v in mde_matrices(params, state).items()}
+
+    def sym(m: np.ndarray) -> list[list[float]]:
+        up = np.where(mask, m, 0.0)
+        return (up + up.T).tolist()
+
+    goal_time = state.goal_time[world]
+    return {
+        "mde": float(mats["mde"][mask].mean()),
+        "mde_sq": float(mats["mde_sq"][mask].mean()),
+        "mde_sq_horizon": float(mats["mde_sq_horizon"][mask].mean()),
+        "max": float(mats["max"][mask].max()),
+        "mde_matrix": sym(mats["mde"]),
+        "mde_sq_matrix": sym(mats["mde_sq"]),
+        "max_matrix": sym(mats["max"]),
+        "collisions": int(state.robot_collision_events[world] + state.obstacle_collision_events[world]),
+        "robot_collisions": int(state.robot_collision_events[world]),
+        "obstacle_collisions": int(state.obstacle_collision_events[world]),
+        "min_clearance": float(state.min_clearance[world]),
+        "goal_reached": bool(state.goal_reached[world]),
+        "time_to_goal": None if np.isnan(goal_time) else float(goal_time),
+        "episode_time": float(state.step[world] * params.dt),
+        "steps": int(state.step[world]),
+    }

@@ -1,0 +1,153 @@
+"""Cartesian (Kanayama) formation control, Recker et al. 2020 Eq. 6-8 in corrected form.
+
+Registered as ``cartesian`` (followers). The law itself (:func:`kanayama_command`) is shared with
+the trajectory-tracking leader (``trajectory-leader``).
+
+Law (Kanayama et al. 1990; seed facts R2-R4, R10). With the target pose (x~, y~, phi~) and the
+feed-forward velocity (v~, omega~) from the target-state block, the error is taken in the
+**follower's body frame**:
+
+    x_e =  cos(phi) (x~ - x) + sin(phi) (y~ - y)
+    y_e = -sin(phi) (x~ - x) + cos(phi) (y~ - y)
+    phi_e = wrap(phi~ - phi)                      (wrapped to (-pi, pi])
+
+    v     = v~ cos(phi_e) + k_x x_e
+    omega = omega~ + k_y v~ y_e + k_phi sin(phi_e)           (repo variant, default)
+    omega = omega~ + v~ (k_y y_e + k_phi sin(phi_e))         (original Kanayama, ``scale_heading_gain``)
+
+Gains k_x [1/s], k_y [1/m^2], k_phi [1/s] (repo variant) or [1/m] (original); defaults
+[7, 12, 1] (MiR200_Formation HEAD). The command is clamped to the robot's (v_max, omega_max).
+The repo variant keeps heading correction at v~ = 0; its lateral loop is s^2 + k_phi s + k_y v~^2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from formation_env.errors import ConfigError
+from formation_env.kinematics import wrap_angle
+from formation_env.policies.base import BasePolicy
+from formation_env.policies.registry import register
+from formation_env.policies.target_state import FeedForward, Source, TargetStateGenerator
+from formation_env.types import SensorPacket
+
+
+def body_frame_error(pose: np.ndarray, target_pose: np.ndarray) -> np.ndarray:
+    """Kanayama's error (x_e, y_e, phi_e): the target pose in the robot's body frame, (..., 3) [m, m, rad]."""
+    pose = np.asarray(pose, dtype=np.float64)
+    target_pose = np.asarray(target_pose, dtype=np.float64)
+    dx = target_pose[..., 0] - pose[..., 0]
+    dy = target_pose[..., 1] - pose[..., 1]
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(target_pose[..., 2] - pose[..., 2])], axis=-1)
+
+
+def kanayama_command(
+    error: np.ndarray,
+    v_ref: np.ndarray,
+    omega_ref: np.ndarray,
+    gains: Sequence[float] = (7.0, 12.0, 1.0),
+    scale_heading_gain: bool = False,
+) -> np.ndarray:
+    """Kanayama tracking law, vectorised: (..., 3) body-frame error -> (..., 2) (v [m/s], omega [rad/s]).
+
+    Args:
+        error: (x_e, y_e, phi_e) from :func:`body_frame_error`.
+        v_ref, omega_ref: feed-forward speed [m/s] (signed) and angular rate [rad/s].
+        gains: (k_x, k_y, k_phi).
+        scale_heading_gain: multiply k_phi sin(phi_e) by v_ref (original Kanayama) instead of the
+            repo variant.
+    """
+    k_x, k_y, k_phi = (float(g) for g in gains)
+    x_e, y_e, phi_e = error[..., 0], error[..., 1], error[..., 2]
+    v = v_ref * np.cos(phi_e) + k_x * x_e
+    heading_term = k_phi * np.sin(phi_e) * (v_ref if scale_heading_gain else 1.0)
+    omega = omega_ref + k_y * v_ref * y_e + heading_term
+    return np.stack([v, omega], axis=-1)
+
+
+def check_gains(gains: Any, n: int, name: str) -> tuple[float, ...]:
+    """Validate a gain vector: ``n`` finite numbers >= 0."""
+    try:
+        out = tuple(float(g) for g in gains)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{name} must be {n} numbers, got {gains!r}") from exc
+    if len(out) != n or not all(np.isfinite(g) and g >= 0 for g in out):
+        raise ConfigError(f"{name} must be {n} finite numbers >= 0, got {gains!r}")
+    return out
+
+
+class CartesianPolicy(BasePolicy):
+    """Follower: Kanayama Cartesian control on a target from the target-state block (Recker Eq. 6-17).
+
+    Blocks (Fig. 2): target-state generation (:class:`TargetStateGenerator`, source I/II,
+    closed-form or numerical feed-forward, input filter) -> control law
+    (:func:`kanayama_command`) -> limits. The follower's own pose is ``packet.pose_estimate``
+    (ground truth, odometry or EKF, set by the scenario's ``pose_source``).
+
+    Args:
+        gains: (k_x [1/s], k_y [1/m^2], k_phi [1/s]); default (7, 12, 1).
+        source: ``actual`` (case I) or ``reference`` (case II).
+        feedforward: ``closed_form`` or ``numerical``.
+        filter_window: input moving-average length N (20 in the paper; 1 = no filter, case III).
+        v_min: target speed below which the target heading is held [m/s].
+        scale_heading_gain: original Kanayama omega law (k_phi multiplied by v~).
+
+    Without a leader broadcast (no communication) the follower stops (action 0).
+    """
+
+    name = "cartesian"
+
+    def __init__(
+        self,
+        gains: Sequence[float] = (7.0, 12.0, 1.0),
+        source: Source = "actual",
+        feedforward: FeedForward = "closed_form",
+        filter_window: int = 20,
+        v_min: float = 0.02,
+        scale_heading_gain: bool = False,
+    ) -> None:
+        self.gains = check_gains(gains, 3, "cartesian gains (k_x, k_y, k_phi)")
+        self.scale_heading_gain = bool(scale_heading_gain)
+        self.target = TargetStateGenerator(source, feedforward, filter_window, v_min)
+        self._status: dict[str, Any] = {}
+
+    def reset(self, packet: SensorPacket, rng: np.random.Generator) -> None:
+        super().reset(packet, rng)
+        self.target.reset()
+        self._status = {}
+
+    def act(self, packet: SensorPacket) -> np.ndarray:
+        ts = self.target.update(packet)
+        if ts is None:
+            self._status = {"mode": "no_leader", **self.target.status()}
+            return self.command(0.0, 0.0, packet)
+        target_pose = np.array([ts.position[0], ts.position[1], ts.heading])
+        err = body_frame_error(np.asarray(packet.pose_estimate, dtype=np.float64), target_pose)
+        cmd = kanayama_command(err, ts.speed, ts.omega, self.gains, self.scale_heading_gain)
+        v = float(np.clip(np.nan_to_num(cmd[0]), -packet.v_max, packet.v_max))
+        w = float(np.clip(np.nan_to_num(cmd[1]), -packet.omega_max, packet.omega_max))
+        self._status = {
+            "mode": "track",
+            "x_e": float(err[0]),
+            "y_e": float(err[1]),
+            "phi_e": float(err[2]),
+            "v_ff": ts.speed,
+            "omega_ff": ts.omega,
+            **self.target.status(),
+        }
+        return self.command(v, w, packet)
+
+    def status(self) -> dict[str, Any]:
+        return dict(self._status)
+
+
+register(
+    "cartesian",
+    CartesianPolicy,
+    "Recker et al. 2020 Cartesian (Kanayama) follower: body-frame errors, feed-forward from the "
+    "target-state block (source actual/reference, closed-form or filtered numerical)",
+)

@@ -1,0 +1,44 @@
+"""N-r-mode Position Approach of [S0] (Eqs. 7-8) and the approach command. Units: m, rad, s."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from formation_env.kinematics import wrap_angle
+
+
+def approach_target(pose: np.ndarray, d_f: float) -> np.ndarray:
+    """Eq. 7: P = p_f1 + sqrt(2) d_f1 (cos, sin)(theta_f1 - pi/4), at t_k3.
+
+    With F1 in line a distance d_f1 behind F2, P lies d_f1 to the right of F2: the right angle of
+    the isosceles triangle (F1, F2, P) is at F2.
+    """
+    r = math.sqrt(2.0) * d_f
+    ang = float(pose[2]) - math.pi / 4.0
+    return np.array([pose[0] + r * math.cos(ang), pose[1] + r * math.sin(ang)])
+
+
+def target_heading(target_k3: np.ndarray, goal: np.ndarray) -> float:
+    """theta_p of Eq. 8: bearing from P(t_k3) to the leader's goal (atan2, seed_facts)."""
+    return float(math.atan2(goal[1] - target_k3[1], goal[0] - target_k3[0]))
+
+
+def drift_target(target: np.ndarray, theta_p: float, v0: float, ts: float) -> np.ndarray:
+    """Eq. 8: P(k) = P(k-1) + v0 Ts (cos, sin)(theta_p)."""
+    return np.array([target[0] + v0 * ts * math.cos(theta_p), target[1] + v0 * ts * math.sin(theta_p)])
+
+
+def approach_command(
+    pose: np.ndarray, target: np.ndarray, v_max: float, heading_gain: float
+) -> tuple[float, float]:
+    """Drive towards P at the maximum linear speed ([S0]), turning with ``heading_gain`` [1/s].
+
+    The speed is scaled by max(0, cos(heading error)) so that the robot turns first when P is
+    beside or behind it [RECON].
+    """
+    dx, dy = float(target[0] - pose[0]), float(target[1] - pose[1])
+    err = float(wrap_angle(math.atan2(dy, dx) - float(pose[2])))
+    v = v_max * max(0.0, math.cos(err))
+    return v, heading_gain * err

@@ -1,0 +1,146 @@
+"""Reactive obstacle avoidance of [12] as summarised in [S0] Sec. II.C: eight sub-modes.
+
+[S0] names the sub-modes (Front, Left, Right, Front-Left, Front-Right, Left-Front-Right,
+Left-Right, Back) and their Table II flags; the groups, thresholds and commands are our
+reconstruction [RECON, seed_facts 2.4]. Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_env.policies.navigator.config import (
+    FLAG_BACK,
+    FLAG_FRONT,
+    FLAG_FRONT_LEFT,
+    FLAG_FRONT_RIGHT,
+    FLAG_LEFT,
+    FLAG_LEFT_FRONT_RIGHT,
+    FLAG_LEFT_RIGHT,
+    FLAG_RIGHT,
+    NavigatorConfig,
+)
+
+_FRONT_HALF_ANGLE = {7: np.radians(20.0), 8: np.radians(35.0)}  # P1: 0, +-15 deg; P2: +-10, +-30 deg
+
+
+@dataclass(frozen=True)
+class SonarGroups:
+    """Boolean (S,) masks of the Left, Front and Right sonar groups."""
+
+    left: np.ndarray
+    front: np.ndarray
+    right: np.ndarray
+
+
+def sonar_groups(angles: np.ndarray) -> SonarGroups:
+    """Left / Front / Right groups (seed_facts 2.4).
+
+    Pioneer-1 (7 sonars): Left = {90, 30}, Front = {15, 0, -15}, Right = {-30, -90} deg.
+    Pioneer-2 (8 sonars): Left = {90, 50}, Front = {30, 10, -10, -30}, Right = {-50, -90} deg.
+    Other arrays: Front = |phi| < 20 deg.
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    half = _FRONT_HALF_ANGLE.get(angles.size, np.radians(20.0))
+    front = np.abs(angles) < half
+    return SonarGroups(left=(angles > 0) & ~front, front=front, right=(angles < 0) & ~front)
+
+
+def detection_thresholds(angles: np.ndarray, cfg: NavigatorConfig) -> np.ndarray:
+    """Per-sonar obstacle threshold on the raw reading [m] by |phi|: front / diagonal / side."""
+    a = np.abs(np.asarray(angles, dtype=np.float64))
+    return np.where(
+        a < np.radians(20.0),
+        cfg.detect_front,
+        np.where(a < np.radians(70.0), cfg.detect_diagonal, cfg.detect_side),
+    )
+
+
+def detect_obstacles(
+    ranges: np.ndarray,
+    thresholds: np.ndarray,
+    tracking: np.ndarray | None = None,
+    leader_ranges: np.ndarray | None = None,
+    gate: float = 0.0,
+) -> np.ndarray:
+    """Sonars that see an obstacle: reading below its threshold.
+
+    A sonar of the leader-tracking set (``tracking`` mask) is excluded unless its reading is shorter
+    than the predicted leader range for that sonar (``leader_ranges``, raw-reading units) by more
+    than ``gate``: then it sees something in front of the leader.
+    """
+    ranges = np.asarray(ranges, dtype=np.float64)
+    hit = ranges < thresholds
+    if tracking is not None:
+        tracking = np.asarray(tracking, dtype=bool)
+        closer = np.zeros_like(hit) if leader_ranges is None else ranges < (np.asarray(leader_ranges) - gate)
+        hit = np.where(tracking, hit & closer, hit)
+    return hit
+
+
+def classify(
+    detected: np.ndarray, groups: SonarGroups, ranges: np.ndarray, back_distance: float
+) -> int | None:
+    """Sub-mode flag (Table II) from the detections, or ``None`` when nothing is detected.
+
+    Back when a front sonar reads below ``back_distance``; otherwise the set of groups with a
+    detection picks Front, Left, Right, Front-Left, Front-Right, Left-Right or Left-Front-Right.
+    """
+    detected = np.asarray(detected, dtype=bool)
+    if not detected.any():
+        return None
+    ranges = np.asarray(ranges, dtype=np.float64)
+    if np.any(detected & groups.front & (ranges < back_distance)):
+        return FLAG_BACK
+    left = bool(np.any(detected & groups.left))
+    front = bool(np.any(detected & groups.front))
+    right = bool(np.any(detected & groups.right))
+    table = {
+        (False, True, False): FLAG_FRONT,
+        (True, False, False): FLAG_LEFT,
+        (False, False, True): FLAG_RIGHT,
+        (True, True, False): FLAG_FRONT_LEFT,
+        (False, True, True): FLAG_FRONT_RIGHT,
+        (True, True, True): FLAG_LEFT_FRONT_RIGHT,
+        (True, False, True): FLAG_LEFT_RIGHT,
+    }
+    return table[(left, front, right)]
+
+
+def avoidance_command(
+    flag: int, ranges: np.ndarray, groups: SonarGroups, thresholds: np.ndarray, cfg: NavigatorConfig
+) -> tuple[float, float]:
+    """(v [m/s], omega [rad/s]) for an A-mode sub-mode [RECON, seed_facts 2.4 table].
+
+    Front: slow, turn towards the side whose group has the longer clearance (left on a tie).
+    Front-Left: slow, turn right. Front-Right: slow, turn left. Left / Right: v0, turn away in
+    proportion to the intrusion (capped). Left-Right: v0, centre. Left-Front-Right: rotate in place
+    towards the longer side. Back: reverse straight.
+    """
+    ranges = np.asarray(ranges, dtype=np.float64)
+    left_clear = float(np.max(ranges[groups.left])) if groups.left.any() else 0.0
+    right_clear = float(np.max(ranges[groups.right])) if groups.right.any() else 0.0
+    side_sign = 1.0 if left_clear >= right_clear else -1.0
+    if flag == FLAG_FRONT:
+        return cfg.v_slow, side_sign * cfg.omega_avoid
+    if flag == FLAG_FRONT_LEFT:
+        return cfg.v_slow, -cfg.omega_avoid
+    if flag == FLAG_FRONT_RIGHT:
+        return cfg.v_slow, cfg.omega_avoid
+    if flag == FLAG_LEFT:
+        intrusion = float(np.max((thresholds - ranges)[groups.left]))
+        return cfg.v0, -min(cfg.omega_side_max, cfg.k_side * max(intrusion, 0.0))
+    if flag == FLAG_RIGHT:
+        intrusion = float(np.max((thresholds - ranges)[groups.right]))
+        return cfg.v0, min(cfg.omega_side_max, cfg.k_side * max(intrusion, 0.0))
+    if flag == FLAG_LEFT_RIGHT:
+        s_l = float(np.min(ranges[groups.left]))
+        s_r = float(np.min(ranges[groups.right]))
+        return cfg.v0, float(np.clip(cfg.k_centre * (s_l - s_r), -cfg.omega_side_max, cfg.omega_side_max))
+    if flag == FLAG_LEFT_FRONT_RIGHT:
+        return 0.0, side_sign * cfg.omega_avoid
+    if flag == FLAG_BACK:
+        return -cfg.v_back, 0.0
+    raise ValueError(f"not an A-mode sub-mode flag: {flag}")

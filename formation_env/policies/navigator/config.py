@@ -1,0 +1,308 @@
+"""Every tunable number of the Fujimori et al. (2018) navigator, in one validated dataclass.
+
+Fujimori, Hosono, Takahashi, Oh-hara, "A Modified Navigation Technique for Formation Control of
+Sonar-Equipped Mobile Robots with Large Obstacle Avoidance", IJMER 8(11), 2018 ([S0]).
+
+[S0] publishes the structure of the algorithm (Fig. 3 = previous algorithm of [12], Fig. 5 = the
+proposed one), Eqs. 3-9, Table I (sonar angles), Table II (mode flags), the formation references
+and v0 / v_max / omega_max / Ts. It does **not** publish the SMI law, the Leader Estimate, the sonar
+weights w_i, the avoidance sub-mode commands or any threshold or duration. Those are our
+reconstruction (seed_facts.md section 2, tag [RECON]); every such number is a field below with its
+rationale. Units: metres, radians, seconds (angles in radians even where the comment says deg).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from formation_env.errors import ConfigError
+
+# ---- Table II of [S0]: mode flag numbers (plus our own code for F-mode, which [S0] omits) ----
+FLAG_NR = 18  # N-r-mode (re-construction, Position Approach)
+FLAG_NS = 19  # N-s-mode (Keep Command)
+FLAG_NF = 20  # N-f-mode (Leader Estimate + SMI)
+FLAG_RIGHT = 21
+FLAG_FRONT = 22
+FLAG_FRONT_RIGHT = 23
+FLAG_LEFT = 24
+FLAG_LEFT_RIGHT = 25
+FLAG_FRONT_LEFT = 26
+FLAG_LEFT_FRONT_RIGHT = 27
+FLAG_BACK = 28
+FLAG_FINAL = 29  # F-mode: not in Table II ([S0] omits F-mode); our code
+
+SHAPE_TRIANGLE = 73
+SHAPE_LINE = 71
+
+MODE_NAMES: dict[int, str] = {
+    FLAG_NR: "N-r",
+    FLAG_NS: "N-s",
+    FLAG_NF: "N-f",
+    FLAG_RIGHT: "A-Right",
+    FLAG_FRONT: "A-Front",
+    FLAG_FRONT_RIGHT: "A-Front-Right",
+    FLAG_LEFT: "A-Left",
+    FLAG_LEFT_RIGHT: "A-Left-Right",
+    FLAG_FRONT_LEFT: "A-Front-Left",
+    FLAG_LEFT_FRONT_RIGHT: "A-Left-Front-Right",
+    FLAG_BACK: "A-Back",
+    FLAG_FINAL: "F",
+}
+A_FLAGS = frozenset(range(FLAG_RIGHT, FLAG_BACK + 1))
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Parameters of the navigator (followers and leader). [S0] = published; [RECON] = ours.
+
+    Switches (the ablation "previous algorithm" of Fig. 3 turns all four off):
+        use_keep_command: N-s-mode / Keep Command after leaving A-mode. [S0 Fig. 5]
+        use_form_change: Form Change (+ Wait) at A-mode entry and N-r re-construction. [S0 Fig. 5]
+        use_sonar_prediction: shift the tracking set n_l..n_u by the heading change (Eqs. 4-5).
+        use_move_prediction: predict the leader by Eq. 6 outside N-f (else the estimate is frozen).
+
+    Formation speeds [S0 Sec. IV]:
+        v0: normal formation speed [m/s] (100 mm/s).
+        v_max: command limit [m/s] (200 mm/s); also the Position Approach speed ("maximum velocity").
+        omega_max: command limit [rad/s]; [S0] says 6 rad/s, the env additionally applies the
+            Pioneer hardware cap (~1.75 rad/s, seed_facts F4).
+
+    Form Change [S0 Sec. III.B.2 and IV; the trigger and durations are RECON]:
+        form_change_leaders: follower agent -> the agent it lines up behind at Form Change
+            ([S0]: F1 = follower_0 follows F2 = follower_1). Followers not listed never change.
+        line_distance, line_bearing: Line references (600 mm, 0 deg) [S0].
+        line_shape_code / triangle_shape_code: 71 / 73 [S0].
+        new_leader_offsets: initial guess of the new leader's position in the *old* leader's body
+            frame (x fwd, y left) [m] at Form Change, from the known Triangle design
+            (F2: d = 0.6 m, gamma = -30 deg -> (-0.520, +0.300)). [RECON] The paper only says the
+            estimate "was shifted to the trace of F2".
+        wait_time: Wait duration at Form Change [s]. [RECON] About the time F2 needs at v0 to get
+            0.6 m ahead of F1 (they start almost abreast): 0.6 m / 0.1 m/s = 6 s, less a margin.
+        nr_clear_distance: N-r starts when no non-tracking sonar has seen anything closer than this
+            [m] for ``nr_clear_time`` [s] ([S0]: "distance to the obstacle longer than a threshold").
+        nr_min_line_time: earliest N-r start after the Form Change [s] (the obstacle must have been
+            passed, not merely not yet seen). [RECON]
+        nr_reach_distance: N-r ends (re-construction done) when F1 is this close to P [m]. [RECON]
+        nr_gain_heading: heading gain of Position Approach [1/s]. [RECON]
+        nr_timeout: give up N-r (and go to N-f) after this long [s]. [RECON]
+        eq9_literal: True: Eq. 9 exactly as printed (base point = the old leader (F2) estimate);
+            False: base point = the target P (puts L where it is once F1 reaches P). seed_facts F3
+            says implement literally; the literal form is the default.
+
+    Keep Command (N-s) [RECON duration]:
+        keep_time: how long the last A-mode command is held after leaving A-mode [s].
+
+    Sonar / Leader Estimate [RECON, seed_facts 2.1, 2.3]:
+        echo_depth: distance from the echo point on the leader's body to its centre [m]
+            (a Pioneer's half length ~0.22 m). Eq. 3's s_i is the reading converted to a
+            centre-to-centre range: s_i + (transducer position along the beam) + echo_depth.
+        assign_half_width: a sonar belongs to the tracking set when |phi_i - gamma_hat| is below
+            this [rad] (half cone 15 deg + 10 deg margin).
+        gate: a fired tracking sonar counts (w_i = 1) only when its centre range is within this of
+            the predicted leader distance [m]; it grows by ``gate_growth`` [m/s] while the leader
+            is not seen, up to ``gate_max`` [m].
+        estimate_gain: weight of a new Eq. 3 fix in the leader position filter (0..1).
+        heading_window: samples over which the leader heading/speed are differenced (m, 2.1).
+        heading_min_travel: fraction of v0 * m * Ts the estimate must travel to update its heading.
+        speed_gain: low-pass weight of a new leader heading / speed sample (0..1); the speed
+            sample is the windowed displacement projected on the estimated heading.
+
+    SMI law [RECON, seed_facts 2.2]:
+        k_d: distance gain [1/s]; k_gamma: bearing gain [1/s].
+        min_cos_gamma: |cos gamma| floor of the SMI's 1/cos(gamma) [-].
+
+    Obstacle detection and sub-modes [RECON, seed_facts 2.4]. Detection thresholds are on the raw
+    sonar reading (transducer to echo) [m]; a sonar in the tracking set counts as an obstacle only
+    when its reading is shorter than the leader prediction by more than ``gate``:
+        detect_front: for |phi| < 20 deg; detect_diagonal: for 20 <= |phi| < 70 deg;
+        detect_side: for |phi| >= 70 deg. (The side threshold is small because the Triangle puts
+        F1 and F2 only ~0.06-0.1 m apart laterally: their 90 deg sonars see each other.)
+        back_distance: any front reading below this -> Back [m].
+        v_slow: forward speed in Front / Front-Left / Front-Right [m/s].
+        omega_avoid: turn rate in Front / Front-Left / Front-Right / Left-Front-Right [rad/s].
+        k_side: Left / Right turn gain [rad/s per m of intrusion]; omega_side_max its cap [rad/s].
+        k_centre: Left-Right centring gain [rad/s/m].
+        v_back: reversing speed in Back [m/s]; back_time: how long Back lasts [s].
+        lfr_back_time: Left-Front-Right lasting this long turns into Back [s].
+
+    F-mode (final approach) [RECON; [S0] omits it]:
+        final_radius: the leader decelerates linearly inside this distance of the goal [m];
+            followers enter F-mode when their leader estimate is this close to the goal.
+        final_stop: the leader stops inside this distance [m] (<= the scenario goal tolerance).
+
+    Leader goal seeking (policy ``navigator-leader``) [RECON]:
+        leader_heading_gain: omega = gain * (goal bearing error) [1/s].
+    """
+
+    # switches
+    use_keep_command: bool = True
+    use_form_change: bool = True
+    use_sonar_prediction: bool = True
+    use_move_prediction: bool = True
+    # speeds
+    v0: float = 0.1
+    v_max: float = 0.2
+    omega_max: float = 6.0
+    # Form Change / N-r
+    form_change_leaders: dict[str, str] = field(default_factory=lambda: {"follower_0": "follower_1"})
+    line_distance: float = 0.6
+    line_bearing: float = 0.0
+    line_shape_code: int = SHAPE_LINE
+    triangle_shape_code: int = SHAPE_TRIANGLE
+    new_leader_offsets: dict[str, tuple[float, float]] = field(
+        default_factory=lambda: {
+            "follower_1": (-0.6 * math.cos(math.radians(-30.0)), -0.6 * math.sin(math.radians(-30.0)))
+        }
+    )
+    wait_time: float = 5.0
+    nr_clear_distance: float = 0.8
+    nr_clear_time: float = 2.0
+    nr_min_line_time: float = 12.0
+    nr_reach_distance: float = 0.1
+    nr_gain_heading: float = 1.5
+    nr_timeout: float = 30.0
+    eq9_literal: bool = True
+    # Keep Command
+    keep_time: float = 1.5
+    # sonar / leader estimate
+    echo_depth: float = 0.22
+    assign_half_width: float = math.radians(25.0)
+    gate: float = 0.25
+    gate_growth: float = 0.1
+    gate_max: float = 0.6
+    estimate_gain: float = 0.3
+    heading_window: int = 20
+    heading_min_travel: float = 0.3
+    speed_gain: float = 0.2
+    # SMI
+    k_d: float = 0.8
+    k_gamma: float = 1.5
+    min_cos_gamma: float = 0.3
+    # avoidance
+    detect_front: float = 0.45
+    detect_diagonal: float = 0.3
+    detect_side: float = 0.12
+    back_distance: float = 0.15
+    v_slow: float = 0.05
+    omega_avoid: float = 0.6
+    k_side: float = 3.0
+    omega_side_max: float = 0.4
+    k_centre: float = 2.0
+    v_back: float = 0.05
+    back_time: float = 1.5
+    lfr_back_time: float = 3.0
+    # F-mode
+    final_radius: float = 0.5
+    final_stop: float = 0.05
+    # leader
+    leader_heading_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive = (
+            "v0",
+            "v_max",
+            "omega_max",
+            "line_distance",
+            "nr_clear_distance",
+            "nr_reach_distance",
+            "nr_gain_heading",
+            "nr_timeout",
+            "assign_half_width",
+            "gate",
+            "gate_max",
+            "k_d",
+            "k_gamma",
+            "detect_front",
+            "detect_diagonal",
+            "detect_side",
+            "omega_avoid",
+            "final_radius",
+            "leader_heading_gain",
+            "back_time",
+        )
+        non_negative = (
+            "wait_time",
+            "nr_clear_time",
+            "nr_min_line_time",
+            "keep_time",
+            "echo_depth",
+            "gate_growth",
+            "heading_min_travel",
+            "back_distance",
+            "v_slow",
+            "k_side",
+            "omega_side_max",
+            "k_centre",
+            "v_back",
+            "lfr_back_time",
+            "final_stop",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be a finite number > 0")
+        for name in non_negative:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be a finite number >= 0")
+        for name in ("estimate_gain", "speed_gain"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
+                raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be in (0, 1]")
+        if not isinstance(self.heading_window, int) or self.heading_window < 1:
+            raise ConfigError(
+                f"NavigatorConfig.heading_window = {self.heading_window!r}: must be an int >= 1"
+            )
+        if not 0.0 < self.min_cos_gamma <= 1.0:
+            raise ConfigError(f"NavigatorConfig.min_cos_gamma = {self.min_cos_gamma!r}: must be in (0, 1]")
+        if self.v0 > self.v_max:
+            raise ConfigError(f"NavigatorConfig.v0 = {self.v0!r}: must be <= v_max = {self.v_max!r}")
+        if self.gate > self.gate_max:
+            raise ConfigError(
+                f"NavigatorConfig.gate = {self.gate!r}: must be <= gate_max = {self.gate_max!r}"
+            )
+        if self.final_stop >= self.final_radius:
+            raise ConfigError(
+                f"NavigatorConfig.final_stop = {self.final_stop!r}: "
+                f"must be < final_radius = {self.final_radius!r}"
+            )
+        if not isinstance(self.form_change_leaders, dict):
+            raise ConfigError(
+                f"NavigatorConfig.form_change_leaders = {self.form_change_leaders!r}: must be a dict"
+            )
+        for follower, new_leader in self.form_change_leaders.items():
+            if follower == new_leader:
+                raise ConfigError(
+                    f"NavigatorConfig.form_change_leaders[{follower!r}]: a robot cannot follow itself"
+                )
+            if new_leader not in self.new_leader_offsets:
+                raise ConfigError(
+                    f"NavigatorConfig.new_leader_offsets: missing entry for {new_leader!r} "
+                    f"(needed by form_change_leaders[{follower!r}])"
+                )
+
+    @classmethod
+    def previous(cls, **overrides: Any) -> NavigatorConfig:
+        """The previous algorithm of [12] (Fig. 3): no N-s, no Form Change/N-r, no predictions."""
+        base = dict(
+            use_keep_command=False,
+            use_form_change=False,
+            use_sonar_prediction=False,
+            use_move_prediction=False,
+        )
+        base.update(overrides)
+        return cls(**base)
+
+    def with_overrides(self, **overrides: Any) -> NavigatorConfig:
+        """A copy with some fields replaced (unknown names raise ConfigError)."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ConfigError(f"NavigatorConfig: unknown field(s) {unknown}; known: {sorted(known)}")
+        return replace(self, **overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of every field (for logs and docs)."""
+        return asdict(self)

@@ -1,0 +1,106 @@
+"""Leader Estimate (N-f-mode) and Move Prediction (Eq. 6) of [S0].
+
+The follower knows its own pose only from dead reckoning and sees the leader only through Eq. 3.
+[RECON, seed_facts 2.1] Leader Estimate: a fix p_meas = p_f + d_f (cos, sin)(theta_f + gamma_f)
+is blended into the predicted position with gain ``estimate_gain``; the heading and speed come from
+the displacement of the estimate over ``heading_window`` samples. Between fixes (and in every mode
+when Move Prediction is off) the estimate is propagated with its own velocity (N-f) or frozen.
+Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from formation_env.kinematics import wrap_angle
+
+
+def move_prediction(x: float, y: float, theta: float, v0: float, ts: float) -> tuple[float, float, float]:
+    """Eq. 6: the leader is assumed to go straight at the normal speed v0 for one sample Ts.
+
+    x(k) = x(k-1) + v0 Ts cos(theta(k)), y likewise with sin, theta(k) = theta(k-1).
+    """
+    return x + v0 * ts * float(np.cos(theta)), y + v0 * ts * float(np.sin(theta)), theta
+
+
+def fix_from_measurement(pose: np.ndarray, distance: float, bearing: float) -> np.ndarray:
+    """Leader position implied by (d_f, gamma_f) seen from ``pose`` = (x, y, theta) [m, rad]."""
+    ang = float(pose[2]) + bearing
+    return np.array([pose[0] + distance * np.cos(ang), pose[1] + distance * np.sin(ang)])
+
+
+class LeaderEstimate:
+    """Estimated leader state (x, y, theta, v) kept by one follower."""
+
+    def __init__(self, window: int, min_travel: float, speed_gain: float, v0: float, ts: float) -> None:
+        self.window = int(window)
+        self.min_travel = float(min_travel)
+        self.speed_gain = float(speed_gain)
+        self.v0 = float(v0)
+        self.ts = float(ts)
+        self.position = np.zeros(2)
+        self.theta = 0.0
+        self.speed = 0.0
+        self._history: deque[np.ndarray] = deque(maxlen=self.window + 1)
+
+    def reset(self, position: np.ndarray, theta: float, speed: float) -> None:
+        """Start from a known guess (e.g. the formation the robots were placed in)."""
+        self.position = np.asarray(position, dtype=np.float64).copy()
+        self.theta = float(wrap_angle(theta))
+        self.speed = float(speed)
+        self._history.clear()
+        self._history.append(self.position.copy())
+
+    @property
+    def pose(self) -> np.ndarray:
+        return np.array([self.position[0], self.position[1], self.theta])
+
+    def propagate(self) -> None:
+        """N-f prediction between fixes: constant velocity (speed, theta) for one sample."""
+        self.position = self.position + self.speed * self.ts * np.array(
+            [np.cos(self.theta), np.sin(self.theta)]
+        )
+
+    def move_predict(self) -> None:
+        """Move Prediction, Eq. 6 (speed v0, heading held); also keeps the history continuous."""
+        x, y, th = move_prediction(
+            float(self.position[0]), float(self.position[1]), self.theta, self.v0, self.ts
+        )
+        self.position = np.array([x, y])
+        self.theta = th
+        self._history.append(self.position.copy())
+
+    def correct(self, fix: np.ndarray | None, gain: float) -> None:
+        """Blend an Eq. 3 fix (or nothing) into the position, then update heading and speed."""
+        if fix is not None:
+            self.position = self.position + gain * (np.asarray(fix, dtype=np.float64) - self.position)
+        self._history.append(self.position.copy())
+        if len(self._history) < 2:
+            return
+        old = self._history[0]
+        span = len(self._history) - 1
+        disp = self.position - old
+        dist = float(np.hypot(disp[0], disp[1]))
+        if dist >= self.min_travel * self.v0 * span * self.ts:
+            heading = float(np.arctan2(disp[1], disp[0]))
+            self.theta = float(wrap_angle(self.theta + self.speed_gain * wrap_angle(heading - self.theta)))
+        # speed along the estimated heading (the magnitude would be biased upwards by fix noise)
+        along = float(disp[0] * np.cos(self.theta) + disp[1] * np.sin(self.theta))
+        sample = max(0.0, along) / (span * self.ts)
+        self.speed += self.speed_gain * (sample - self.speed)
+
+    def reassign(self, position: np.ndarray, theta: float, speed: float | None = None) -> None:
+        """Replace the estimate (Form Change / Eq. 9); the history restarts at the new point."""
+        self.reset(position, theta, self.speed if speed is None else speed)
+
+
+def eq9_leader_position(base: np.ndarray, theta_p: float, d_ref: float, gamma_ref: float) -> np.ndarray:
+    """Eq. 9: x_l(k3) = x_base + d_ref cos(theta_p + gamma_ref), y likewise with sin.
+
+    [S0] prints the base as x_l(t_k3 - 1), the estimate of the old leader (F2); see seed_facts F3.
+    """
+    return np.array(
+        [base[0] + d_ref * np.cos(theta_p + gamma_ref), base[1] + d_ref * np.sin(theta_p + gamma_ref)]
+    )

@@ -1,0 +1,432 @@
+"""Mode Decision and the mode state machines of [S0] (Fig. 3 previous, Fig. 5 proposed).
+
+Follower, each control step (Fig. 5):
+
+* **Mode Decision**: an obstacle seen by a non-tracking sonar (or by a tracking sonar, closer than
+  the predicted leader) -> **A-mode** with its sub-mode; otherwise **N-mode**; **F-mode** when the
+  leader estimate is near the goal and nothing is detected.
+* **A-mode**: on entry, *Form Change* when judged (a front-group detection by a follower that has a
+  Line leader configured and is still in its original shape): new leader, Line references, new
+  tracking sonars, then *Wait* (stand still ``wait_time``). Then the sub-mode command. Leader
+  estimate by *Move Prediction* (Eq. 6), tracking set by *Sonar Prediction* (Eqs. 4-5).
+* **N-mode / Nav Select**: N-s-mode (*Keep Command*: hold the last A command for ``keep_time``) right
+  after A-mode; N-r-mode (*Position Approach*, Eqs. 7-9) once a Form-Changed follower has been
+  clear of obstacles long enough; N-f-mode (*Leader Estimate* + *Adaptive Sonar Assignment* + SMI)
+  otherwise.
+
+The previous algorithm (Fig. 3) is the same machine with the four switches of
+:class:`NavigatorConfig` off: no N-s, no Form Change / N-r, the tracking set and the leader estimate
+frozen outside N-f. Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from formation_env.kinematics import wrap_angle
+from formation_env.policies.navigator import approach, avoidance, sonar
+from formation_env.policies.navigator.config import (
+    A_FLAGS,
+    FLAG_BACK,
+    FLAG_FINAL,
+    FLAG_FRONT,
+    FLAG_FRONT_LEFT,
+    FLAG_FRONT_RIGHT,
+    FLAG_LEFT_FRONT_RIGHT,
+    FLAG_NF,
+    FLAG_NR,
+    FLAG_NS,
+    MODE_NAMES,
+    NavigatorConfig,
+)
+from formation_env.policies.navigator.estimate import (
+    LeaderEstimate,
+    eq9_leader_position,
+    fix_from_measurement,
+)
+from formation_env.policies.navigator.smi import smi_command
+from formation_env.types import FormationChange, SensorPacket
+
+_FRONT_FLAGS = frozenset({FLAG_FRONT, FLAG_FRONT_LEFT, FLAG_FRONT_RIGHT, FLAG_LEFT_FRONT_RIGHT, FLAG_BACK})
+
+
+@dataclass
+class _Timers:
+    keep_until: float = -math.inf
+    wait_until: float = -math.inf
+    back_until: float = -math.inf
+    lfr_since: float | None = None
+    last_near: float = -math.inf
+    last_fix: float = 0.0
+
+
+@dataclass
+class _Reconstruction:
+    target: np.ndarray
+    theta_p: float
+    start: float
+
+
+@dataclass
+class FollowerState:
+    """Everything a follower remembers between steps (exposed for tests)."""
+
+    leader: str
+    d_ref: float
+    gamma_ref: float
+    shape_code: int
+    flag: int = FLAG_NF
+    n_l: int = 0
+    n_u: int = 0
+    command: tuple[float, float] = (0.0, 0.0)
+    a_command: tuple[float, float] = (0.0, 0.0)
+    form_changed: bool = False
+    form_change_time: float = math.nan
+    anchor_theta: float | None = None  # theta_f(t_k1 - 1) of Eq. 5
+    anchor_set: tuple[int, int] = (0, 0)  # (n_l, n_u) at t_k1
+    reconstruction: _Reconstruction | None = None
+    d_eq3: float = math.nan
+    gamma_eq3: float = math.nan
+    timers: _Timers = field(default_factory=_Timers)
+
+
+class FollowerNavigator:
+    """The follower side of the navigator; ``step(packet)`` returns (v [m/s], omega [rad/s])."""
+
+    def __init__(self, config: NavigatorConfig) -> None:
+        self.cfg = config
+        self.events: list[tuple[float, str]] = []
+        self._request: FormationChange | None = None
+        self._event: str | None = None
+
+    # ------------------------------------------------------------------ setup
+    def reset(self, packet: SensorPacket) -> None:
+        cfg = self.cfg
+        self.agent = packet.agent
+        self.dt = float(packet.dt)
+        self.angles = np.asarray(packet.sonar_angles, dtype=np.float64)
+        self.positions = np.asarray(packet.sonar_positions, dtype=np.float64).reshape(-1, 2)
+        self.groups = avoidance.sonar_groups(self.angles)
+        self.thresholds = avoidance.detection_thresholds(self.angles, cfg)
+        self.along = self.positions[:, 0] * np.cos(self.angles) + self.positions[:, 1] * np.sin(self.angles)
+        if packet.leader is None:
+            raise ValueError(f"{packet.agent}: FollowerNavigator needs a packet with a leader")
+        self.original = (
+            packet.leader,
+            float(packet.reference_distance),
+            float(packet.reference_bearing),
+            int(packet.shape_code) or cfg.triangle_shape_code,
+        )
+        self.state = FollowerState(
+            leader=self.original[0],
+            d_ref=self.original[1],
+            gamma_ref=self.original[2],
+            shape_code=self.original[3],
+        )
+        self.est = LeaderEstimate(cfg.heading_window, cfg.heading_min_travel, cfg.speed_gain, cfg.v0, self.dt)
+        pose = np.asarray(packet.pose_estimate, dtype=np.float64)
+        # [S0 IV]: the robots start in formation; what they detect first is taken to be the leader.
+        self.est.reset(
+            fix_from_measurement(pose, self.state.d_ref, self.state.gamma_ref), float(pose[2]), cfg.v0
+        )
+        self.state.n_l, self.state.n_u = sonar.assign_sonars(
+            self.angles, self.state.gamma_ref, cfg.assign_half_width
+        )
+        self.state.timers.last_fix = float(packet.time)
+        self.prev_theta = float(pose[2])
+        self.events = []
+        self._request = None
+        self._event = None
+        self._reconstructed = False
+        self._ranges = np.full(self.angles.size, float(packet.range_max))
+        self._time = float(packet.time)
+
+    # ---------------------------------------------------------------- helpers
+    def _leader_geometry(self, pose: np.ndarray) -> tuple[float, float]:
+        rel = self.est.position - pose[:2]
+        d = float(np.hypot(rel[0], rel[1]))
+        g = float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2]))
+        return d, g
+
+    def _tracking_mask(self) -> np.ndarray:
+        idx = np.arange(self.angles.size)
+        return (idx >= self.state.n_l) & (idx <= self.state.n_u)
+
+    def _gate(self, t: float) -> float:
+        cfg = self.cfg
+        return min(cfg.gate_max, cfg.gate + cfg.gate_growth * max(0.0, t - self.state.timers.last_fix))
+
+    def _log(self, t: float, text: str) -> None:
+        self.events.append((t, text))
+        self._event = text if self._event is None else f"{self._event}; {text}"
+
+    def _leave_nf(self) -> None:
+        """Anchors of Sonar Prediction (t_k1) and Move Prediction (t_k2) when N-f is left."""
+        self.state.anchor_theta = self.prev_theta
+        self.state.anchor_set = (self.state.n_l, self.state.n_u)
+
+    def _predict_outside_nf(self, pose: np.ndarray) -> None:
+        cfg = self.cfg
+        if cfg.use_move_prediction:
+            self.est.move_predict()
+        if cfg.use_sonar_prediction and self.state.anchor_theta is not None:
+            dtheta = float(wrap_angle(pose[2] - self.state.anchor_theta))
+            self.state.n_l, self.state.n_u = sonar.sonar_prediction(
+                *self.state.anchor_set, dtheta, self.angles
+            )
+
+    # ------------------------------------------------------------ Form Change
+    def _judge_form_change(self, flag: int) -> bool:
+        cfg = self.cfg
+        return (
+            cfg.use_form_change
+            and not self.state.form_changed
+            and flag in _FRONT_FLAGS
+            and self.agent in cfg.form_change_leaders
+        )
+
+    def _form_change(self, t: float, pose: np.ndarray) -> None:
+        cfg = self.cfg
+        st = self.state
+        new_leader = cfg.form_change_leaders[self.agent]
+        off = np.asarray(cfg.new_leader_offsets[new_leader], dtype=np.float64)
+        c, s = math.cos(self.est.theta), math.sin(self.est.theta)
+        guess = self.est.position + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+        self.est.reassign(guess, self.est.theta)
+        st.leader, st.d_ref, st.gamma_ref, st.shape_code = (
+            new_leader,
+            cfg.line_distance,
+            cfg.line_bearing,
+            cfg.line_shape_code,
+        )
+        st.form_changed = True
+        st.form_change_time = t
+        _, g = self._leader_geometry(pose)
+        st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
+        st.anchor_theta = float(pose[2])
+        st.anchor_set = (st.n_l, st.n_u)
+        st.timers.wait_until = t + cfg.wait_time
+        st.timers.last_fix = t
+        self._request = FormationChange(
+            follower=self.agent,
+            leader=new_leader,
+            distance=cfg.line_distance,
+            bearing=cfg.line_bearing,
+            shape_code=cfg.line_shape_code,
+        )
+        self._log(t, f"Form Change: {self.agent} -> Line behind {new_leader}")
+
+    def _start_reconstruction(self, t: float, pose: np.ndarray, goal: np.ndarray | None) -> None:
+        cfg = self.cfg
+        st = self.state
+        d_f, _ = self._leader_geometry(pose)
+        target = approach.approach_target(pose, d_f)  # Eq. 7
+        theta_p = approach.target_heading(target, goal) if goal is not None else float(pose[2])  # Eq. 8
+        leader, d_ref, gamma_ref, shape = self.original
+        base = self.est.position if cfg.eq9_literal else target
+        self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)  # Eq. 9
+        st.leader, st.d_ref, st.gamma_ref, st.shape_code = leader, d_ref, gamma_ref, shape
+        st.reconstruction = _Reconstruction(target=target, theta_p=theta_p, start=t)
+        st.timers.last_fix = t
+        self._request = FormationChange(
+            follower=self.agent, leader=leader, distance=d_ref, bearing=gamma_ref, shape_code=shape
+        )
+        self._log(t, f"N-r start: {self.agent} reconstructs the formation behind {leader}")
+
+    # ------------------------------------------------------------------- step
+    def step(self, packet: SensorPacket) -> tuple[float, float]:
+        cfg = self.cfg
+        st = self.state
+        tm = st.timers
+        t = float(packet.time)
+        pose = np.asarray(packet.pose_estimate, dtype=np.float64)
+        ranges = np.asarray(packet.sonar_ranges, dtype=np.float64)
+        fired = np.asarray(packet.sonar_fired, dtype=bool)
+        self._event = None
+        self._ranges = ranges
+        self._time = t
+        previous_flag = st.flag
+
+        # --- obstacle detection (tracking sonars excluded unless clearly short of the leader)
+        d_hat, _ = self._leader_geometry(pose)
+        leader_raw = d_hat - self.along - cfg.echo_depth
+        gate = self._gate(t)
+        tracking = self._tracking_mask()
+        detected = avoidance.detect_obstacles(ranges, self.thresholds, tracking, leader_raw, gate)
+        near = ranges < cfg.nr_clear_distance
+        near &= ~tracking | (ranges < leader_raw - gate)
+        if near.any():
+            tm.last_near = t
+        flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
+        if flag == FLAG_LEFT_FRONT_RIGHT:
+            tm.lfr_since = t if tm.lfr_since is None else tm.lfr_since
+            if t - tm.lfr_since >= cfg.lfr_back_time:
+                flag = FLAG_BACK
+        else:
+            tm.lfr_since = None
+        if t < tm.back_until:
+            flag = FLAG_BACK
+        elif flag == FLAG_BACK:
+            tm.back_until = t + cfg.back_time
+
+        if flag is not None:
+            command = self._a_mode(t, pose, flag, previous_flag)
+        else:
+            command = self._n_mode(t, pose, ranges, fired, packet.goal, previous_flag)
+
+        v = float(np.clip(command[0], -cfg.v_max, cfg.v_max))
+        w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
+        st.command = (v, w)
+        self.prev_theta = float(pose[2])
+        return v, w
+
+    def _a_mode(self, t: float, pose: np.ndarray, flag: int, previous_flag: int) -> tuple[float, float]:
+        cfg = self.cfg
+        st = self.state
+        entering = previous_flag not in A_FLAGS
+        if entering and previous_flag in (FLAG_NF, FLAG_FINAL):
+            self._leave_nf()
+        if entering and self._judge_form_change(flag):
+            self._form_change(t, pose)
+        else:
+            self._predict_outside_nf(pose)
+        st.flag = flag
+        if t < st.timers.wait_until:
+            command = (0.0, 0.0)  # Wait
+        else:
+            command = avoidance.avoidance_command(flag, self._ranges, self.groups, self.thresholds, cfg)
+        st.a_command = command
+        return command
+
+    def _n_mode(
+        self,
+        t: float,
+        pose: np.ndarray,
+        ranges: np.ndarray,
+        fired: np.ndarray,
+        goal: np.ndarray | None,
+        previous_flag: int,
+    ) -> tuple[float, float]:
+        cfg = self.cfg
+        st = self.state
+        tm = st.timers
+        # N-s: Keep Command right after A-mode
+        if cfg.use_keep_command:
+            if previous_flag in A_FLAGS:
+                tm.keep_until = t + cfg.keep_time
+            if t < tm.keep_until and (previous_flag in A_FLAGS or previous_flag == FLAG_NS):
+                self._predict_outside_nf(pose)
+                st.flag = FLAG_NS
+                return st.a_command if t >= tm.wait_until else (0.0, 0.0)
+        if t < tm.wait_until:  # Wait continues even when the obstacle drops out of sight
+            self._predict_outside_nf(pose)
+            st.flag = previous_flag if previous_flag in A_FLAGS else FLAG_NS
+            return 0.0, 0.0
+        # N-r: Position Approach
+        if (
+            st.reconstruction is None
+            and st.form_changed
+            and cfg.use_form_change
+            and previous_flag != FLAG_NR
+            and t - st.form_change_time >= cfg.nr_min_line_time
+            and t - tm.last_near >= cfg.nr_clear_time
+            and not self._reconstructed
+        ):
+            self._start_reconstruction(t, pose, goal)
+        if st.reconstruction is not None:
+            rec = st.reconstruction
+            if previous_flag == FLAG_NR:
+                rec.target = approach.drift_target(rec.target, rec.theta_p, cfg.v0, self.dt)  # Eq. 8
+            if cfg.use_move_prediction:
+                self.est.move_predict()
+            dist = float(np.hypot(*(rec.target - pose[:2])))
+            if dist <= cfg.nr_reach_distance or t - rec.start >= cfg.nr_timeout:
+                st.reconstruction = None
+                self._reconstructed = True
+                self._log(t, f"Reconstruction done: {self.agent} tracks {st.leader} again")
+                _, g = self._leader_geometry(pose)
+                st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
+            else:
+                st.flag = FLAG_NR
+                return approach.approach_command(pose, rec.target, cfg.v_max, cfg.nr_gain_heading)
+        return self._follow(t, pose, ranges, fired, goal)
+
+    def _follow(
+        self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray, goal: np.ndarray | None
+    ) -> tuple[float, float]:
+        """N-f-mode: Leader Estimate (Eq. 3 fixes) + Adaptive Sonar Assignment + SMI; F-mode near the goal."""
+        cfg = self.cfg
+        st = self.state
+        self.est.propagate()
+        d_pred, _ = self._leader_geometry(pose)
+        centre = sonar.centre_ranges(ranges, self.angles, self.positions, cfg.echo_depth)
+        w = sonar.eq3_weights(centre, fired, st.n_l, st.n_u, d_pred, self._gate(t))
+        meas = sonar.measure_leader(centre, self.angles, w)
+        fix = None
+        if meas is not None:
+            st.d_eq3, st.gamma_eq3 = meas.distance, meas.bearing
+            fix = fix_from_measurement(pose, meas.distance, meas.bearing)
+            st.timers.last_fix = t
+        self.est.correct(fix, cfg.estimate_gain)
+        d, g = self._leader_geometry(pose)
+        st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
+        v_l = self.est.speed
+        flag = FLAG_NF
+        if goal is not None:
+            to_goal = float(np.hypot(*(np.asarray(goal) - self.est.position)))
+            if to_goal < cfg.final_radius:
+                flag = FLAG_FINAL
+                span = cfg.final_radius - cfg.final_stop
+                v_l = min(v_l, cfg.v0 * float(np.clip((to_goal - cfg.final_stop) / span, 0.0, 1.0)))
+        v, omega = smi_command(
+            d,
+            g,
+            st.d_ref,
+            st.gamma_ref,
+            v_l,
+            self.est.theta,
+            float(pose[2]),
+            cfg.k_d,
+            cfg.k_gamma,
+            cfg.min_cos_gamma,
+        )
+        if flag == FLAG_FINAL:
+            v = max(v, -cfg.v_slow)
+        st.flag = flag
+        return v, omega
+
+    # ------------------------------------------------------------- reporting
+    def pop_request(self) -> FormationChange | None:
+        req, self._request = self._request, None
+        return req
+
+    def status(self, pose: np.ndarray | None) -> dict[str, Any]:
+        st = self.state
+        d, g = (math.nan, math.nan) if pose is None else self._leader_geometry(pose)
+        rec = st.reconstruction
+        return {
+            "mode_flag": int(st.flag),
+            "mode": MODE_NAMES.get(st.flag, str(st.flag)),
+            "shape_code": int(st.shape_code),
+            "leader": st.leader,
+            "leader_est_x": float(self.est.position[0]),
+            "leader_est_y": float(self.est.position[1]),
+            "leader_est_theta": float(self.est.theta),
+            "leader_est_speed": float(self.est.speed),
+            "d_est": float(d),
+            "gamma_est": float(g),
+            "d_eq3": float(st.d_eq3),
+            "gamma_eq3": float(st.gamma_eq3),
+            "n_l": int(st.n_l),
+            "n_u": int(st.n_u),
+            "waiting": bool(self._time < st.timers.wait_until),
+            "target_x": None if rec is None else float(rec.target[0]),
+            "target_y": None if rec is None else float(rec.target[1]),
+            "v_cmd": float(st.command[0]),
+            "omega_cmd": float(st.command[1]),
+            "event": self._event,
+        }

@@ -1,0 +1,167 @@
+"""Sonar measurement of the leader (Eq. 3), Adaptive Sonar Assignment and Sonar Prediction (Eqs. 4-5).
+
+Sonar index convention (Table I of [S0]): index 0 is the left side (+90 deg) and the mounting
+angles phi_i strictly decrease with the index. A leader-tracking set is the contiguous index range
+n_l..n_u (n_l <= n_u). All angles in radians, ranges in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_env.errors import ConfigError
+
+
+def _check_angles(angles: np.ndarray) -> np.ndarray:
+    angles = np.asarray(angles, dtype=np.float64)
+    if angles.ndim != 1 or angles.size == 0:
+        raise ConfigError(f"sonar_angles: expected a non-empty 1-D array, got shape {angles.shape}")
+    if angles.size > 1 and not np.all(np.diff(angles) < 0):
+        raise ConfigError(
+            f"sonar_angles = {np.degrees(angles).round(1).tolist()} deg: must strictly decrease "
+            "with the index (index 0 = leftmost)"
+        )
+    return angles
+
+
+def centre_ranges(
+    ranges: np.ndarray, angles: np.ndarray, positions: np.ndarray, echo_depth: float
+) -> np.ndarray:
+    """Centre-to-centre range to an echoing robot per sonar [m].
+
+    A reading s_i is measured from the transducer to the echo point on the target's surface. The
+    follower's formation references are centre-to-centre, so Eq. 3 is fed with
+    s_i + (transducer position projected on the beam) + ``echo_depth`` (echo point to target centre).
+
+    Args:
+        ranges: (S,) raw readings [m].
+        angles: (S,) mounting angles phi_i [rad].
+        positions: (S, 2) transducer positions in the body frame [m].
+        echo_depth: echo point to target centre [m].
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    along = positions[:, 0] * np.cos(angles) + positions[:, 1] * np.sin(angles)
+    return np.asarray(ranges, dtype=np.float64) + along + echo_depth
+
+
+@dataclass(frozen=True)
+class LeaderMeasurement:
+    """Result of Eq. 3: d_f [m], gamma_f [rad], the weights used and how many sonars counted."""
+
+    distance: float
+    bearing: float
+    weights: np.ndarray
+    count: int
+
+
+def eq3_weights(
+    ranges: np.ndarray,
+    fired: np.ndarray,
+    n_l: int,
+    n_u: int,
+    predicted_distance: float | None = None,
+    gate: float = np.inf,
+    base_weights: np.ndarray | None = None,
+) -> np.ndarray:
+    """Weights w_i of Eq. 3 [RECON, seed_facts 2.3].
+
+    w_i = base_i if sonar i is in n_l..n_u, fired this step, and (when a prediction is given) its
+    range is within ``gate`` of ``predicted_distance``; otherwise 0.
+    """
+    ranges = np.asarray(ranges, dtype=np.float64)
+    fired = np.asarray(fired, dtype=bool)
+    index = np.arange(ranges.size)
+    mask = (index >= n_l) & (index <= n_u) & fired & np.isfinite(ranges)
+    if predicted_distance is not None:
+        mask &= np.abs(ranges - predicted_distance) <= gate
+    base = np.ones(ranges.size) if base_weights is None else np.asarray(base_weights, dtype=np.float64)
+    return np.where(mask, base, 0.0)
+
+
+def measure_leader(ranges: np.ndarray, angles: np.ndarray, weights: np.ndarray) -> LeaderMeasurement | None:
+    """Eq. 3 of [S0]: d_f = sum(w s)/sum(w), gamma_f = sum(w phi)/sum(w).
+
+    Args:
+        ranges: (S,) ranges s_i [m] (centre-to-centre ones from :func:`centre_ranges` in the navigator).
+        angles: (S,) mounting angles phi_i [rad].
+        weights: (S,) w_i (zero for sonars outside the set, not fired, or gated out).
+
+    Returns:
+        The measurement, or ``None`` when every weight is zero (leader not seen this step).
+    """
+    weights = np.asarray(weights, dtype=np.float64)
+    total = float(weights.sum())
+    if total <= 0.0:
+        return None
+    d = float(np.dot(weights, ranges) / total)
+    g = float(np.dot(weights, angles) / total)
+    return LeaderMeasurement(distance=d, bearing=g, weights=weights, count=int(np.count_nonzero(weights)))
+
+
+def assign_sonars(angles: np.ndarray, bearing: float, half_width: float) -> tuple[int, int]:
+    """Adaptive Sonar Assignment [RECON, seed_facts 2.3]: the tracking set for a predicted bearing.
+
+    The set is every sonar with |phi_i - bearing| <= ``half_width``; when none qualifies, the
+    single nearest sonar. Returns (n_l, n_u).
+    """
+    angles = _check_angles(angles)
+    err = np.abs(np.angle(np.exp(1j * (angles - bearing))))
+    inside = np.flatnonzero(err <= half_width)
+    if inside.size == 0:
+        nearest = int(np.argmin(err))
+        return nearest, nearest
+    return int(inside.min()), int(inside.max())
+
+
+def prediction_shift(delta_theta: float, angles: np.ndarray) -> int:
+    """Index shift c of the Sonar Prediction rule for a heading change delta_theta [rad].
+
+    [S0]'s Pioneer-1 rule shifts by +1, +2, +3 when delta_theta reaches phi_2 = 15, phi_1 = 30,
+    phi_0 = 90 deg, and by -1, -2, -3 at phi_4 = -15, phi_5 = -30, phi_6 = -90 deg; i.e. c is the
+    number of non-zero mounting angles between 0 and delta_theta (inclusive). The same count gives
+    the Pioneer-2 rule (thresholds 10, 30, 50, 90 deg). A positive (CCW) turn moves the leader
+    towards higher indices (clockwise), hence c > 0.
+    """
+    angles = _check_angles(angles)
+    if delta_theta > 0:
+        return int(np.count_nonzero((angles > 0) & (angles <= delta_theta)))
+    if delta_theta < 0:
+        return -int(np.count_nonzero((angles < 0) & (angles >= delta_theta)))
+    return 0
+
+
+def sonar_prediction(n_l_k1: int, n_u_k1: int, delta_theta: float, angles: np.ndarray) -> tuple[int, int]:
+    """Sonar Prediction (Eqs. 4-5 + shift rule of [S0]) with the seed_facts F2 fix.
+
+    The shift is applied to the set held at the mode switch t_k1, not accumulated every step:
+    n_u = n_u(t_k1) + c (c >= 0) then n_l = n_u - dn; or n_l = n_l(t_k1) + c (c < 0) then
+    n_u = n_l + dn, with dn = n_u(t_k1) - n_l(t_k1) (Eq. 4). The set is clamped to the valid
+    indices keeping its width.
+
+    Args:
+        n_l_k1, n_u_k1: tracking set at t_k1.
+        delta_theta: theta_f(t_k) - theta_f(t_k1 - 1) (Eq. 5) [rad], wrapped to (-pi, pi].
+        angles: (S,) mounting angles [rad].
+    """
+    angles = _check_angles(angles)
+    count = angles.size
+    dn = n_u_k1 - n_l_k1
+    if dn < 0 or n_l_k1 < 0 or n_u_k1 >= count:
+        raise ConfigError(f"sonar set ({n_l_k1}, {n_u_k1}): need 0 <= n_l <= n_u < {count}")
+    c = prediction_shift(delta_theta, angles)
+    if c >= 0:
+        n_u = n_u_k1 + c
+        n_l = n_u - dn
+    else:
+        n_l = n_l_k1 + c
+        n_u = n_l + dn
+    if n_u > count - 1:
+        n_u = count - 1
+        n_l = n_u - dn
+    if n_l < 0:
+        n_l = 0
+        n_u = min(count - 1, dn)
+    return int(n_l), int(n_u)

@@ -1,0 +1,284 @@
+"""Target-state generation for leader-follower control (Recker et al. 2020, Sec. 3.1-3.2, Fig. 2).
+
+A follower with reference offset r = (a, b) (its desired position in its leader's body frame, x
+forward, y left, [m]) gets its target state from a leader state (p_l, phi_l, v_l, omega_l):
+
+* Rigid transform with the locking matrix (Eq. 9-10, corrected): the target position is
+  p~ = p_l + R(phi_l) r; the locking matrix S = diag(1, 1, 0) discards the leader's heading and the
+  constraint vector puts in the heading of the **target velocity** (seed fact R5), not of the
+  follower's own velocity, using atan2 and continuity.
+* Target velocity (Eq. 14): p~' = v_l e(phi_l) + omega_l J R(phi_l) r, i.e. (v_l - omega_l b, omega_l a)
+  in the leader frame, J = [[0, -1], [1, 0]].
+* Feed-forward (Eq. 15, corrected R1): v~ = |p~'|, omega~ = (x~' y~'' - y~' x~'') / (x~'^2 + y~'^2).
+  ``closed_form`` evaluates omega~ = omega_l + (u w' - w u') / v~^2 with u = v_l - omega_l b,
+  w = omega_l a, u' = a_l - alpha_l b, w' = alpha_l a (a_l, alpha_l: leader tangential and angular
+  acceleration; exact for a reference, the backward difference of the filtered (v_l, omega_l) for a
+  measured leader). ``numerical`` applies the
+  curvature formula to the moving-average-filtered target velocity and its backward difference,
+  as the paper does (filter length N = 20, ``filter_window=1`` disables the filter).
+* Reversal: the heading is the direction of p~' or its opposite, whichever is closer to the
+  previous target heading (initially the leader heading); the opposite gives a negative signed
+  speed v~. When |p~'| < ``v_min`` the heading is held and omega~ = 0 (follower at the leader's
+  instantaneous centre of rotation).
+
+Sources (Recker et al. Fig. 7): ``actual`` (case I) uses the leader's broadcast estimated pose and
+measured velocity; ``reference`` (case II) uses the leader's desired trajectory state known in
+advance (``packet.leader_broadcast.reference``). If a reference is asked for but missing, the
+block falls back to the actual pose and says so in :meth:`TargetStateGenerator.status`.
+
+All functions are vectorised over leading dimensions. Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from formation_env.errors import ConfigError
+from formation_env.kinematics import wrap_angle
+from formation_env.types import SensorPacket
+
+Source = Literal["actual", "reference"]
+FeedForward = Literal["closed_form", "numerical"]
+
+
+# --------------------------------------------------------------------------------------------
+# pure, vectorised pieces
+# --------------------------------------------------------------------------------------------
+def rotate(vec: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotate (..., 2) vectors by ``angle`` [rad] (counter-clockwise)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * vec[..., 0] - s * vec[..., 1], s * vec[..., 0] + c * vec[..., 1]], axis=-1)
+
+
+def rigid_target_position(leader_pose: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Eq. 9 with S = diag(1, 1, 0): p~ = p_l + R(phi_l) r, (..., 2) [m]."""
+    leader_pose = np.asarray(leader_pose, dtype=np.float64)
+    return leader_pose[..., :2] + rotate(np.asarray(offset, dtype=np.float64), leader_pose[..., 2])
+
+
+def target_velocity(leader_heading: np.ndarray, v: np.ndarray, omega: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Eq. 14: world-frame velocity of the point rigidly attached at ``offset``, (..., 2) [m/s]."""
+    offset = np.asarray(offset, dtype=np.float64)
+    local = np.stack([v - omega * offset[..., 1], omega * offset[..., 0]], axis=-1)
+    return rotate(local, leader_heading)
+
+
+def closed_form_feedforward(
+    v: np.ndarray, omega: np.ndarray, accel: np.ndarray, alpha: np.ndarray, offset: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closed-form speed, relative heading and angular rate of the attached point.
+
+    Args:
+        v, omega: leader speed [m/s] and angular rate [rad/s].
+        accel, alpha: leader tangential [m/s^2] and angular [rad/s^2] acceleration.
+        offset: (..., 2) point in the leader frame (a forward, b left) [m].
+
+    Returns:
+        (speed |p~'| [m/s], delta = heading of p~' relative to phi_l [rad],
+        omega~ = omega_l + d(delta)/dt [rad/s]); omega~ is finite (it uses max(|p~'|^2, 1e-12)).
+    """
+    offset = np.asarray(offset, dtype=np.float64)
+    a, b = offset[..., 0], offset[..., 1]
+    u = v - omega * b
+    w = omega * a
+    du = accel - alpha * b
+    dw = alpha * a
+    speed2 = u * u + w * w
+    speed = np.sqrt(speed2)
+    delta = np.arctan2(w, u)
+    omega_t = omega + (u * dw - w * du) / np.maximum(speed2, 1e-12)
+    return speed, delta, omega_t
+
+
+def curvature_rate(velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
+    """Corrected Eq. 15: (x' y'' - y' x'') / (x'^2 + y'^2) [rad/s], finite for zero velocity."""
+    cross = velocity[..., 0] * acceleration[..., 1] - velocity[..., 1] * acceleration[..., 0]
+    return cross / np.maximum(np.sum(velocity * velocity, axis=-1), 1e-12)
+
+
+def continuous_heading(
+    velocity: np.ndarray, previous_heading: np.ndarray, v_min: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Heading of a velocity with reversal handling.
+
+    Chooses between atan2(velocity) and its opposite the one closer to ``previous_heading``.
+
+    Returns:
+        (heading [rad], signed speed [m/s], held: bool where |velocity| < v_min and the previous
+        heading was kept; the signed speed there is the projection on the held heading).
+    """
+    velocity = np.asarray(velocity, dtype=np.float64)
+    speed = np.linalg.norm(velocity, axis=-1)
+    raw = np.arctan2(velocity[..., 1], velocity[..., 0])
+    flip = np.abs(wrap_angle(raw - previous_heading)) > 0.5 * np.pi
+    heading = wrap_angle(np.where(flip, raw + np.pi, raw))
+    signed = np.where(flip, -speed, speed)
+    held = speed < v_min
+    heading = np.where(held, previous_heading, heading)
+    proj = velocity[..., 0] * np.cos(previous_heading) + velocity[..., 1] * np.sin(previous_heading)
+    signed = np.where(held, proj, signed)
+    return heading, signed, held
+
+
+def lpsi_coordinates(leader_pose: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Desai's (l, psi) of a world point seen from the leader: distance [m], bearing in the leader frame [rad].
+
+    This is the corrected Eq. 12/21 (seed fact R6): psi = atan2(q - p_l) - phi_l, wrapped.
+    """
+    leader_pose = np.asarray(leader_pose, dtype=np.float64)
+    rel = np.asarray(point, dtype=np.float64) - leader_pose[..., :2]
+    dist = np.linalg.norm(rel, axis=-1)
+    psi = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - leader_pose[..., 2])
+    return dist, psi
+
+
+# --------------------------------------------------------------------------------------------
+# the block
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TargetState:
+    """Output of the target-state block (world frame).
+
+    Attributes:
+        position: (2,) target position p~ [m].
+        heading: target heading phi~ [rad].
+        speed: signed feed-forward speed v~ [m/s] (negative: drive backwards).
+        omega: feed-forward angular rate omega~ [rad/s].
+        leader_pose: (3,) the leader pose the target was built from (estimate or reference).
+        leader_velocity: (2,) the leader (v, omega) used (after the input filter) [m/s, rad/s].
+        source: ``actual`` or ``reference`` (what was actually used).
+        held: True when the heading was held (|p~'| < v_min).
+    """
+
+    position: np.ndarray
+    heading: float
+    speed: float
+    omega: float
+    leader_pose: np.ndarray
+    leader_velocity: np.ndarray
+    source: str
+    held: bool
+
+
+class TargetStateGenerator:
+    """Recker et al.'s target-state block g/h (Eq. 9-17) with an input moving-average filter.
+
+    Args:
+        source: ``actual`` (case I: leader's estimated pose and measured velocity) or
+            ``reference`` (case II: leader's desired trajectory state).
+        feedforward: ``closed_form`` (analytic omega~) or ``numerical`` (curvature of the filtered
+            target velocity with a backward-difference acceleration, as in the paper).
+        filter_window: moving-average length N over the leader's velocity input (``numerical``:
+            over the target-velocity vectors; ``closed_form``: over (v_l, omega_l)). 1 = no filter
+            (the paper's case III). Paper/repo: 20.
+        v_min: below this target speed [m/s] the heading is held and omega~ = 0.
+
+    Raises:
+        ConfigError: bad ``source``, ``feedforward``, ``filter_window`` or ``v_min``.
+    """
+
+    def __init__(
+        self,
+        source: Source = "actual",
+        feedforward: FeedForward = "closed_form",
+        filter_window: int = 20,
+        v_min: float = 0.02,
+    ) -> None:
+        if source not in ("actual", "reference"):
+            raise ConfigError(f"target source must be 'actual' or 'reference', got {source!r}")
+        if feedforward not in ("closed_form", "numerical"):
+            raise ConfigError(f"feedforward must be 'closed_form' or 'numerical', got {feedforward!r}")
+        if isinstance(filter_window, bool) or not isinstance(filter_window, (int, np.integer)) or filter_window < 1:
+            raise ConfigError(f"filter_window must be an integer >= 1, got {filter_window!r}")
+        if not (np.isfinite(v_min) and v_min >= 0):
+            raise ConfigError(f"v_min must be a finite number >= 0, got {v_min!r}")
+        self.source = source
+        self.feedforward = feedforward
+        self.filter_window = int(filter_window)
+        self.v_min = float(v_min)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the filter history and the previous heading."""
+        self._buffer: deque[np.ndarray] = deque(maxlen=self.filter_window)
+        self._prev_filtered: np.ndarray | None = None
+        self._prev_time: float | None = None
+        self._heading: float | None = None
+        self._used_source = "none"
+
+    def _leader_state(self, packet: SensorPacket) -> tuple[np.ndarray, float, float, float, float, str] | None:
+        lb = packet.leader_broadcast
+        if lb is None:
+            return None
+        if self.source == "reference" and lb.reference is not None:
+            ref = lb.reference
+            return (
+                np.asarray(ref.pose, dtype=np.float64),
+                float(ref.speed),
+                float(ref.omega),
+                float(ref.accel),
+                float(ref.alpha),
+                "reference",
+            )
+        vel = np.asarray(lb.velocity, dtype=np.float64)
+        return np.asarray(lb.pose, dtype=np.float64), float(vel[0]), float(vel[1]), 0.0, 0.0, "actual"
+
+    def update(self, packet: SensorPacket) -> TargetState | None:
+        """Advance one control step and return the target state, or ``None`` without a leader broadcast."""
+        state = self._leader_state(packet)
+        if state is None:
+            self._used_source = "none"
+            return None
+        pose, v, omega, accel, alpha, used = state
+        self._used_source = used
+        offset = np.asarray(packet.reference_offset, dtype=np.float64)
+        if not np.all(np.isfinite(pose)) or not np.all(np.isfinite([v, omega, accel, alpha])):
+            pose = np.nan_to_num(pose)
+            v, omega, accel, alpha = (float(np.nan_to_num(x)) for x in (v, omega, accel, alpha))
+        position = rigid_target_position(pose, offset)
+        prev_heading = self._heading if self._heading is not None else float(pose[2])
+        dt = float(packet.dt) if packet.dt > 0 else 1.0
+        if self._prev_time is not None and packet.time > self._prev_time:
+            dt = float(packet.time - self._prev_time)
+        self._prev_time = float(packet.time)
+
+        if self.feedforward == "closed_form":
+            self._buffer.append(np.array([v, omega]))
+            v_f, omega_f = np.mean(np.array(self._buffer), axis=0)
+            if used == "actual":
+                # a measured leader reports no accelerations: backward difference of the filtered input
+                if self._prev_filtered is not None:
+                    accel, alpha = (np.array([v_f, omega_f]) - self._prev_filtered) / dt
+                self._prev_filtered = np.array([v_f, omega_f])
+            speed, delta, omega_t = closed_form_feedforward(v_f, omega_f, accel, alpha, offset)
+            vel = rotate(np.array([np.cos(delta), np.sin(delta)]) * speed, pose[2])
+            leader_velocity = np.array([v_f, omega_f])
+        else:
+            raw_vel = target_velocity(pose[2], v, omega, offset)
+            self._buffer.append(raw_vel)
+            vel = np.mean(np.array(self._buffer), axis=0)
+            acc = np.zeros(2) if self._prev_filtered is None else (vel - self._prev_filtered) / dt
+            self._prev_filtered = vel
+            omega_t = curvature_rate(vel, acc)
+            leader_velocity = np.array([v, omega])
+        heading, signed, held = continuous_heading(vel, np.float64(prev_heading), self.v_min)
+        omega_t = 0.0 if bool(held) else float(omega_t)
+        self._heading = float(heading)
+        return TargetState(
+            position=position,
+            heading=float(heading),
+            speed=float(signed),
+            omega=omega_t,
+            leader_pose=pose,
+            leader_velocity=leader_velocity,
+            source=used,
+            held=bool(held),
+        )
+
+    def status(self) -> dict[str, Any]:
+        """Diagnostics: the source actually used (``actual``, ``reference`` or ``none``)."""
+        return {"target_source": self._used_source}

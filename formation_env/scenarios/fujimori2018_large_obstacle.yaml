@@ -1,0 +1,43 @@
+# Fujimori, Hosono, Takahashi, Oh-hara (IJMER 2018): three sonar-equipped Pioneers pass a large
+# ellipsoidal obstacle in Triangle formation (shape 73), F1 switching to Line (71) to avoid it.
+# Origin at L's start, goal (6000, 0) mm, ellipse ~1300 x 800 mm between start and goal.
+name: fujimori2018_large_obstacle
+description: >-
+  Three sonar-equipped Pioneers (L: Pioneer-2, F1/F2: Pioneer-1) in Triangle formation drive 6 m
+  to a goal past a 1.3 x 0.8 m ellipse; followers use only their sonars and dead reckoning.
+units: m
+dt: 0.1                      # Ts = 0.1 s (paper)
+max_cycles: 900
+collision: terminate
+communication: false         # SMI needs no communication (paper)
+arena: {x_min: -1.5, x_max: 7.5, y_min: -2.5, y_max: 2.5, walls: true}
+obstacles:
+  - {type: ellipse, center: [3.0, -0.75], semi_axes: [0.65, 0.4], angle_deg: 0.0}
+robots:
+  leader:
+    model: pioneer2
+    start: [0.0, 0.0]
+    start_heading_deg: 0.0
+    v_max: 0.2               # v_max = 200 mm/s (paper)
+    omega_max: 6.0           # paper's value; the Pioneer hardware cap (1.75 rad/s) still applies
+  followers:
+    - {model: pioneer1, v_max: 0.2, omega_max: 6.0}    # F1: d = 600 mm, gamma = +15 deg
+    - {model: pioneer1, v_max: 0.2, omega_max: 6.0}    # F2: d = 600 mm, gamma = -30 deg
+formation: {shape: fujimori_triangle}
+task:
+  leader_policy: goal-seeker
+  follower_policy: navigator
+  goal: [6.0, 0.0]
+  goal_tolerance: 0.15
+  terminate_on_goal: false   # keep running so the followers settle behind the leader
+sonar:
+  cone_width_deg: 30.0
+  n_rays: 5
+  noise_model: proportional
+  sigma_min: 0.01
+  sigma_rel: 0.01
+  firing_mode: sequential    # Pioneer multiplexing: one transducer per 40 ms
+  fire_interval: 0.04
+odometry:
+  pose_source: odometry      # positions from dead reckoning (paper: error "a few cm")
+observation: {include_pose: true, include_goal: true}

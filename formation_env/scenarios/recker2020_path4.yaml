@@ -1,0 +1,28 @@
+# Recker et al. Fig. 4: four MiR200 in a 2 m square (leader at the front-left corner) drive a
+# ~45.6 m path; the paper reports 78 mm drift between robots 1 and 2 with fused (EKF) estimates.
+name: recker2020_path4
+description: >-
+  Four MiR200 in a 2 m square follow a leader along a ~45.6 m path; estimates from the EKF
+  fusion of wheel odometry and IMU.
+units: m
+dt: 0.05
+max_cycles: 3200
+collision: count
+communication: true
+arena: {x_min: -20.0, x_max: 20.0, y_min: -20.0, y_max: 20.0, walls: true}
+robots:
+  leader: {model: mir200, start: [0.0, 0.0], start_heading_deg: 0.0}
+  followers:
+    - {model: mir200}
+    - {model: mir200}
+    - {model: mir200}
+formation: {shape: recker4}
+task:
+  leader_policy: trajectory-leader
+  follower_policy: cartesian
+  trajectory: {type: circle, radius: 7.2575, speed: 0.3, laps: 1.0}
+  end_with_trajectory: true
+sonar: {cone_width_deg: 30.0, n_rays: 3, firing_mode: all}
+odometry:
+  pose_source: ekf
+observation: {include_pose: true, include_goal: false, include_leader_broadcast: true}

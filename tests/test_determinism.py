@@ -1,0 +1,75 @@
+"""Multi-step determinism across resets (PettingZoo <= 1.27's seed test checks one step only)."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import formation_env
+
+
+def _rollout(env, seed, steps, action_seed=7, reseed_each_episode=False):
+    rng = np.random.default_rng(action_seed)
+    trace = []
+    obs, _ = env.reset(seed=seed)
+    trace.append(np.concatenate(list(obs.values())))
+    for _ in range(steps):
+        if not env.agents:
+            obs, _ = env.reset(seed=seed if reseed_each_episode else None)
+            trace.append(np.concatenate(list(obs.values())))
+            continue
+        actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+        obs, rew, term, trunc, infos = env.step(actions)
+        trace.append(np.concatenate([*obs.values(), list(rew.values()), list(term.values()), list(trunc.values())]))
+    return trace
+
+
+@pytest.mark.parametrize("scenario,kw", [("fujimori2018_large_obstacle", {"max_cycles": 200}),
+                                         ("random", {"max_cycles": 120}),
+                                         ("recker2020_path4", {"max_cycles": 150, "pose_source": "ekf"})])
+def test_same_seed_same_500_steps_across_resets(scenario, kw):
+    a = _rollout(formation_env.parallel_env(scenario, **kw), seed=11, steps=500)
+    np.random.seed(123)  # global RNG state must not matter
+    b = _rollout(formation_env.parallel_env(scenario, **kw), seed=11, steps=500)
+    assert len(a) == len(b) == 501
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_env_does_not_touch_global_rng():
+    state = np.random.get_state()
+    _rollout(formation_env.parallel_env("random", max_cycles=50), seed=1, steps=60)
+    after = np.random.get_state()
+    assert state[0] == after[0] and np.array_equal(state[1], after[1]) and state[2:] == after[2:]
+
+
+def test_different_seeds_differ_and_reset_sequence_reproducible():
+    env = formation_env.parallel_env("random")
+    o1, _ = env.reset(seed=123)
+    o2, _ = env.reset(seed=456)
+    assert not np.array_equal(o1["leader_0"], o2["leader_0"])
+    env.reset(seed=5)
+    first = [env.reset()[0]["leader_0"] for _ in range(2)]
+    fresh = formation_env.parallel_env("random")
+    fresh.reset(seed=5)
+    second = [fresh.reset()[0]["leader_0"] for _ in range(2)]
+    for x, y in zip(first, second):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_noiseless_readings_do_not_depend_on_seed():
+    env = formation_env.parallel_env("fujimori2018_large_obstacle", noise_scale=0.0)
+    r1 = env.reset(seed=1)[1]["follower_0"]["packet"].sonar_ranges
+    r2 = env.reset(seed=2)[1]["follower_0"]["packet"].sonar_ranges
+    np.testing.assert_array_equal(r1, r2)
+
+
+def test_pickled_env_reproduces_steps():
+    env = formation_env.parallel_env("random")
+    env.reset(seed=9)
+    clone = pickle.loads(pickle.dumps(env))
+    acts = {a: np.array([0.5, 0.2]) for a in env.agents}
+    o1 = env.step(acts)[0]
+    o2 = clone.step(acts)[0]
+    for a in o1:
+        np.testing.assert_array_equal(o1[a], o2[a])

@@ -1,0 +1,234 @@
+"""Mode-machine tests of the navigator policies on hand-made SensorPackets (no env needed)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _navigator_helpers import P1_DEG, P2_DEG, make_packet
+
+from formation_env.policies import list_policies, make
+from formation_env.policies.navigator import NavigatorConfig, NavigatorLeaderPolicy, NavigatorPolicy
+from formation_env.policies.navigator.config import (
+    FLAG_FINAL,
+    FLAG_FRONT_RIGHT,
+    FLAG_NF,
+    FLAG_NR,
+    FLAG_NS,
+    FLAG_RIGHT,
+)
+from formation_env.types import FormationChange
+
+RNG = np.random.default_rng(0)
+
+
+def _right_obstacle() -> np.ndarray:
+    r = np.full(7, 3.5)
+    r[6] = 0.08  # -90 deg sonar: below detect_side -> Right sub-mode
+    return r
+
+
+def _front_right_obstacle() -> np.ndarray:
+    r = np.full(7, 3.5)
+    r[4] = 0.30  # -15 deg (not in F1's tracking set 1..3): front
+    r[5] = 0.25  # -30 deg: right
+    return r
+
+
+def test_registered_names() -> None:
+    names = list_policies()
+    for name in ("navigator", "navigator-previous", "navigator-leader"):
+        assert name in names
+    assert isinstance(make("navigator"), NavigatorPolicy)
+    prev = make("navigator-previous")
+    assert isinstance(prev, NavigatorPolicy) and not prev.config.use_form_change
+    assert isinstance(make("navigator-leader"), NavigatorLeaderPolicy)
+    assert make("navigator", keep_time=0.7).config.keep_time == 0.7
+
+
+def test_keep_command_holds_the_last_a_command_for_keep_time() -> None:
+    cfg = NavigatorConfig(keep_time=1.5)
+    pol = NavigatorPolicy(cfg)
+    pol.reset(make_packet(agent="follower_1", gamma_ref_deg=-30.0), RNG)
+    t = 0.0
+    for _ in range(5):
+        t += 0.1
+        pol.act(make_packet(agent="follower_1", time=t, gamma_ref_deg=-30.0))
+        assert pol.status()["mode_flag"] == FLAG_NF
+    t += 0.1
+    a_action = pol.act(make_packet(agent="follower_1", time=t, ranges=_right_obstacle(), gamma_ref_deg=-30.0))
+    assert pol.status()["mode_flag"] == FLAG_RIGHT
+    assert a_action[1] > 0  # turn left, away from the obstacle on the right
+    held = []
+    flags = []
+    for _ in range(25):
+        t += 0.1
+        held.append(pol.act(make_packet(agent="follower_1", time=t, gamma_ref_deg=-30.0)))
+        flags.append(pol.status()["mode_flag"])
+    n_keep = round(cfg.keep_time / 0.1)
+    assert flags[:n_keep] == [FLAG_NS] * n_keep
+    assert flags[n_keep] == FLAG_NF
+    for action in held[:n_keep]:
+        np.testing.assert_array_equal(action, a_action)
+    assert not np.array_equal(held[n_keep], a_action)
+
+
+def test_previous_algorithm_has_no_keep_command() -> None:
+    pol = NavigatorPolicy(previous=True)
+    pol.reset(make_packet(agent="follower_1", gamma_ref_deg=-30.0), RNG)
+    pol.act(make_packet(agent="follower_1", time=0.1, ranges=_right_obstacle(), gamma_ref_deg=-30.0))
+    assert pol.status()["mode_flag"] == FLAG_RIGHT
+    pol.act(make_packet(agent="follower_1", time=0.2, gamma_ref_deg=-30.0))
+    assert pol.status()["mode_flag"] == FLAG_NF
+
+
+def test_form_change_swaps_leader_references_and_waits() -> None:
+    cfg = NavigatorConfig(wait_time=2.0)
+    pol = NavigatorPolicy(cfg)
+    pol.reset(make_packet(), RNG)
+    pol.act(make_packet(time=0.1))
+    assert pol.formation_request() is None
+    before = pol.status()
+    t = 0.2
+    action = pol.act(make_packet(time=t, ranges=_front_right_obstacle()))
+    st = pol.status()
+    assert st["mode_flag"] == FLAG_FRONT_RIGHT
+    req = pol.formation_request()
+    assert req == FormationChange(
+        follower="follower_0", leader="follower_1", distance=0.6, bearing=0.0, shape_code=71
+    )
+    assert pol.formation_request() is None  # asked once
+    assert st["leader"] == "follower_1" and st["shape_code"] == 71 and st["waiting"]
+    np.testing.assert_array_equal(action, [0.0, 0.0])  # Wait
+    # the leader estimate jumps from L to F2's predicted place (behind-left of L)
+    lx, ly = before["leader_est_x"], before["leader_est_y"]
+    assert st["leader_est_x"] == pytest.approx(lx - 0.6 * math.cos(math.radians(30)), abs=0.02)
+    assert st["leader_est_y"] == pytest.approx(ly + 0.3, abs=0.02)
+    # still waiting (and standing) for wait_time, even once the obstacle is out of view
+    for k in range(1, 19):
+        act = pol.act(make_packet(time=t + 0.1 * k, ranges=_front_right_obstacle() if k < 5 else None))
+        np.testing.assert_array_equal(act, [0.0, 0.0])
+    assert pol.events[0][1].startswith("Form Change")
+
+
+def test_reconstruction_requests_the_original_formation_and_finishes_at_p() -> None:
+    cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0)
+    pol = NavigatorPolicy(cfg)
+    pol.reset(make_packet(), RNG)
+    pol.act(make_packet(time=0.1, ranges=_front_right_obstacle()))
+    assert pol.formation_request() is not None
+    t = 0.1
+    pose = (0.0, 0.0, 0.0)
+    flags = []
+    prev_status = pol.status()
+    while t < 4.5:
+        t += 0.1
+        pol.act(make_packet(time=t, pose=pose))
+        flags.append(pol.status()["mode_flag"])
+        if flags[-1] == FLAG_NR:
+            break
+        prev_status = pol.status()
+    assert flags[-1] == FLAG_NR
+    assert t >= 0.1 + cfg.nr_min_line_time - 1e-9
+    req = pol.formation_request()
+    assert req == FormationChange(
+        follower="follower_0", leader="leader_0", distance=0.6, bearing=math.radians(15.0), shape_code=73
+    )
+    st = pol.status()
+    assert st["leader"] == "leader_0" and st["shape_code"] == 73
+    target = np.array([st["target_x"], st["target_y"]])
+    # Eq. 7 with d_f1 = the estimated distance to F2 at t_k3 - 1 (F1 at the origin, heading 0)
+    d_f = prev_status["d_est"]
+    np.testing.assert_allclose(
+        target, math.sqrt(2) * d_f * np.array([math.cos(-math.pi / 4), math.sin(-math.pi / 4)]), atol=1e-9
+    )
+    # Eq. 9 (literal): L's estimate = F2's estimate + d_ref (cos, sin)(theta_p + gamma_ref)
+    theta_p = math.atan2(0.0 - target[1], 6.0 - target[0])
+    f2 = np.array([prev_status["leader_est_x"], prev_status["leader_est_y"]])
+    expect_l = f2 + 0.6 * np.array(
+        [math.cos(theta_p + math.radians(15)), math.sin(theta_p + math.radians(15))]
+    )
+    # the status is after one Move Prediction step (Eq. 6) at v0 along theta_p
+    expect_l += 0.01 * np.array([math.cos(theta_p), math.sin(theta_p)])
+    np.testing.assert_allclose([st["leader_est_x"], st["leader_est_y"]], expect_l, atol=1e-9)
+    # drive onto the target: reconstruction done, back to N-f behind L
+    pol.act(make_packet(time=t + 0.1, pose=(float(target[0]), float(target[1]), 0.0)))
+    assert pol.status()["mode_flag"] in (FLAG_NF, FLAG_FINAL)
+    texts = [e[1] for e in pol.events]
+    assert texts[0].startswith("Form Change") and texts[1].startswith("N-r start")
+    assert texts[2].startswith("Reconstruction done")
+
+
+@pytest.mark.parametrize("angles", [P1_DEG, P2_DEG])
+def test_every_action_is_finite_and_inside_the_action_space(angles: np.ndarray) -> None:
+    rng = np.random.default_rng(3)
+    n = angles.size
+    for previous in (False, True):
+        for agent, g in (("follower_0", 15.0), ("follower_1", -30.0)):
+            pol = NavigatorPolicy(previous=previous)
+            pol.reset(make_packet(agent=agent, angles_deg=angles, gamma_ref_deg=g), rng)
+            leader = NavigatorLeaderPolicy()
+            leader.reset(make_packet(agent="leader_0", angles_deg=angles, leader=None), rng)
+            pose = np.zeros(3)
+            for k in range(400):
+                ranges = rng.uniform(0.1, 3.5, n) if k % 3 else np.full(n, 3.5)
+                fired = rng.random(n) < 0.4
+                pose = pose + rng.normal(0, 0.02, 3)
+                for p, a, ld in ((pol, agent, "leader_0"), (leader, "leader_0", None)):
+                    pkt = make_packet(
+                        agent=a,
+                        time=0.1 * (k + 1),
+                        ranges=ranges,
+                        fired=fired,
+                        angles_deg=angles,
+                        pose=tuple(pose),
+                        gamma_ref_deg=g,
+                        leader=ld,
+                    )
+                    act = p.act(pkt)
+                    assert act.shape == (2,) and act.dtype == np.float32
+                    assert np.all(np.isfinite(act)) and np.all(np.abs(act) <= 1.0)
+                    st = p.status()
+                    assert isinstance(st["mode_flag"], int)
+
+
+def test_leader_decelerates_in_f_mode_and_stops_at_goal() -> None:
+    leader = NavigatorLeaderPolicy()
+    leader.reset(make_packet(agent="leader_0", leader=None), RNG)
+    far = leader.act(make_packet(agent="leader_0", leader=None, pose=(0.0, 0.0, 0.0)))
+    assert far[0] == pytest.approx(0.1 / 0.2)
+    near = leader.act(make_packet(agent="leader_0", leader=None, pose=(5.8, 0.0, 0.0)))
+    assert leader.status()["mode_flag"] == FLAG_FINAL and 0 < near[0] < far[0]
+    stop = leader.act(make_packet(agent="leader_0", leader=None, pose=(5.99, 0.0, 0.0)))
+    np.testing.assert_array_equal(stop, [0.0, 0.0])
+
+
+def test_follower_holds_formation_on_ideal_sonar_readings() -> None:
+    """Closed loop on a hand-made world: L drives straight, F1's sonars return the true range."""
+    pol = NavigatorPolicy()
+    pos = np.array([-0.6 * math.cos(math.radians(15)) - 0.1, -0.6 * math.sin(math.radians(15)) + 0.05])
+    th = 0.05
+    lead = np.array([0.0, 0.0])
+    angles = np.radians(P1_DEG)
+    pol.reset(make_packet(pose=(pos[0], pos[1], th), goal=None), RNG)
+    for k in range(600):
+        rel = lead - pos
+        d = float(np.hypot(*rel))
+        bearing = math.atan2(rel[1], rel[0]) - th
+        ranges = np.full(7, 3.5)
+        seen = np.abs(np.angle(np.exp(1j * (angles - bearing)))) < math.radians(15)
+        ranges[seen] = d - 0.13 - 0.22  # centre distance minus transducer offset and echo depth
+        fired = np.zeros(7, bool)
+        fired[[k % 7, (k + 3) % 7]] = True
+        act = pol.act(
+            make_packet(time=0.1 * (k + 1), ranges=ranges, fired=fired, pose=(pos[0], pos[1], th), goal=None)
+        )
+        v, w = float(act[0]) * 0.2, float(act[1]) * 1.75
+        pos = pos + 0.1 * v * np.array([math.cos(th), math.sin(th)])
+        th += 0.1 * w
+        lead = lead + np.array([0.01, 0.0])
+    rel = lead - pos
+    assert float(np.hypot(*rel)) == pytest.approx(0.6, abs=0.06)
+    assert math.degrees(math.atan2(rel[1], rel[0]) - th) == pytest.approx(15.0, abs=8.0)
+    assert pol.status()["mode_flag"] == FLAG_NF
