@@ -9,7 +9,8 @@ Writes into ``--out`` (default ``outputs/recker2020``):
 * ``fig7_boxplot.png``: pooled Delta l_ij of all pairs and steps for I (target from the leader's
   estimated pose, Cartesian with input filter), II (target from the leader's desired trajectory,
   with filter), III (as I without the input filter), under the EKF pose source (noisy leader
-  velocity), Cartesian control with the paper's numerical feed-forward (N = 20).
+  velocity), Cartesian control with the closed-form feed-forward whose leader accelerations are
+  differentiated from the (filtered, N = 20) leader velocity.
 * ``odometry_vs_ekf.png``: inter-robot distance drift (mean and max |Delta l_ij| over pairs) over
   time on the Lissajous with odometry-only and EKF estimates, with collision counts.
 * ``path4_drift.png``: Delta l between robots 1 and 2 (and all pairs) over distance travelled on
@@ -89,12 +90,12 @@ LABELS6 = ["leader", "robot 1", "robot 2", "robot 3", "robot 4", "robot 5"]
 # Policy configurations (the blocks of Fig. 2).
 LAWS = {
     "l-psi": ("l-psi", {}),
-    "cartesian": ("cartesian", {"feedforward": "numerical", "filter_window": 20}),
+    "cartesian": ("cartesian", {"feedforward": "closed_form", "filter_window": 20}),
 }
 CASES = {
-    "I": ("cartesian", {"source": "actual", "feedforward": "numerical", "filter_window": 20}),
-    "II": ("cartesian", {"source": "reference", "feedforward": "numerical", "filter_window": 20}),
-    "III": ("cartesian", {"source": "actual", "feedforward": "numerical", "filter_window": 1}),
+    "I": ("cartesian", {"source": "actual", "feedforward": "closed_form", "filter_window": 20}),
+    "II": ("cartesian", {"source": "reference", "feedforward": "closed_form", "filter_window": 20}),
+    "III": ("cartesian", {"source": "actual", "feedforward": "closed_form", "filter_window": 1}),
 }
 
 

@@ -40,8 +40,8 @@ __all__ = [
 
 
 def parallel_env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:
-    """The PettingZoo ParallelEnv (:class:`formation_env.env.FormationParallelEnv`)."""
-    from formation_env.env import FormationParallelEnv
+    """The PettingZoo ParallelEnv (:class:`formation_env.pettingzoo_env.FormationParallelEnv`)."""
+    from formation_env.pettingzoo_env import FormationParallelEnv
 
     return FormationParallelEnv(scenario, render_mode=render_mode, **overrides)
 

@@ -301,7 +301,8 @@ def _number(value: Any, where: str, scale: float) -> float:
     return out * scale
 
 
-def _convert(tp: Any, value: Any, where: str, scale: float) -> Any:
+def _convert(tp: Any, value: Any, where: str, scale: float, unit: float = 1.0) -> Any:
+    """Convert ``value`` to type ``tp``; ``scale`` multiplies numbers, ``unit`` goes to nested dataclasses."""
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
@@ -313,7 +314,7 @@ def _convert(tp: Any, value: Any, where: str, scale: float) -> Any:
         errors = []
         for option in options:
             try:
-                return _convert(option, value, where, scale)
+                return _convert(option, value, where, scale, unit)
             except ConfigError as exc:
                 errors.append(str(exc))
         raise ConfigError(errors[0] if len(errors) == 1 else f"{where}: " + " | ".join(errors))
@@ -347,12 +348,12 @@ def _convert(tp: Any, value: Any, where: str, scale: float) -> Any:
         if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where} must be a list, got {_describe(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], v, f"{where}[{i}]", scale) for i, v in enumerate(value))
+            return tuple(_convert(args[0], v, f"{where}[{i}]", scale, unit) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ConfigError(f"{where} must have {len(args)} elements, got {len(value)}: {list(value)!r}")
-        return tuple(_convert(a, v, f"{where}[{i}]", scale) for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(_convert(a, v, f"{where}[{i}]", scale, unit) for i, (a, v) in enumerate(zip(args, value)))
     if dataclasses.is_dataclass(tp):
-        return from_mapping(tp, value, where, scale)
+        return from_mapping(tp, value, where, unit)
     raise TypeError(f"unsupported config type {tp!r} at {where}")  # pragma: no cover - schema bug
 
 
@@ -374,7 +375,8 @@ def from_mapping(cls: type, data: Any, where: str = "scenario", scale: float = 1
     kwargs = {}
     for name, value in data.items():
         f = fields[name]
-        kwargs[name] = _convert(hints[name], value, f"{where}.{name}", scale if f.metadata.get("length") else 1.0)
+        field_scale = scale if f.metadata.get("length") else 1.0
+        kwargs[name] = _convert(hints[name], value, f"{where}.{name}", field_scale, scale)
     missing = [
         n for n, f in fields.items()
         if n not in kwargs and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING

@@ -114,7 +114,7 @@ def run_episode(
         :class:`EpisodeResult` with ``metrics`` (the episode summary plus per-agent ``returns``),
         ``log`` (:class:`EpisodeLog`) and ``frames``.
     """
-    from formation_env.env import FormationParallelEnv
+    from formation_env.pettingzoo_env import FormationParallelEnv
 
     cfg = load_scenario(scenario, **overrides)
     env = FormationParallelEnv(cfg, render_mode="rgb_array" if record_frames else None)

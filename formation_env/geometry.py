@@ -25,7 +25,9 @@ Exactness
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -46,6 +48,7 @@ __all__ = [
     "clearances",
     "point_ellipse_distance",
     "points_clearance",
+    "set_num_threads",
 ]
 
 FAR = 1.0e6
@@ -173,27 +176,33 @@ class Scene:
 
     # -- cached derived data ---------------------------------------------------------------------
     @cached_property
-    def _prep_cache(self) -> dict[str, dict[str, np.ndarray]]:
+    def _prep_cache(self) -> dict[type, dict[str, np.ndarray]]:
         return {}
 
     def _prepared(self, dtype: type) -> dict[str, np.ndarray]:
-        """Shape parameters in kernel layout (K, B) [or (K, V, B)], cast to ``dtype``."""
-        key = np.dtype(dtype).name
+        """Shape parameters in kernel layout, cast to ``dtype`` (complex entries to its complex type).
+
+        Per-shape parameters have shape (K, B, 1, 1) (polygon edges (Kp, V, B, 1, 1)); points and
+        rotations are complex numbers x + iy.
+        """
         cache = self._prep_cache
-        if key in cache:
-            return cache[key]
+        if dtype in cache:
+            return cache[dtype]
+        cdtype = np.complex64 if np.dtype(dtype) == np.float32 else np.complex128
         p: dict[str, np.ndarray] = {}
         c = self.circles
-        p["c_x"], p["c_y"], p["c_r"] = c[..., 0].T, c[..., 1].T, c[..., 2].T
-        p["c_r2"] = (c[..., 2] ** 2).T
+        p["c_c"] = c[..., 0] + 1j * c[..., 1]
+        p["c_cc"] = c[..., 0] - 1j * c[..., 1]  # conjugate centre
+        p["c_r2"] = c[..., 2] ** 2
         e = self.ellipses
-        ca, sa = np.cos(e[..., 4]), np.sin(e[..., 4])
-        a, b = e[..., 2], e[..., 3]
-        p["e_x"], p["e_y"], p["e_a"], p["e_b"] = e[..., 0].T, e[..., 1].T, a.T, b.T
-        p["e_cos"], p["e_sin"] = ca.T, sa.T
-        p["e_ca"], p["e_sa"], p["e_cb"], p["e_sb"] = (ca / a).T, (sa / a).T, (ca / b).T, (sa / b).T
-        s = self.segments
-        p["s_x0"], p["s_y0"], p["s_x1"], p["s_y1"] = (s[..., i].T for i in range(4))
+        rot = np.exp(1j * e[..., 4])
+        p["e_c"] = e[..., 0] + 1j * e[..., 1]
+        p["e_crot"] = np.conj(rot)
+        p["e_a"], p["e_b"] = e[..., 2], e[..., 3]
+        sg = self.segments
+        p["s_p0"] = sg[..., 0] + 1j * sg[..., 1]
+        p["s_p1"] = sg[..., 2] + 1j * sg[..., 3]
+        p["s_cp0"], p["s_cp1"] = np.conj(p["s_p0"]), np.conj(p["s_p1"])
         poly = self.polygons  # (B, Kp, V, 2)
         nxt = np.roll(poly, -1, axis=2)
         ex, ey = nxt[..., 0] - poly[..., 0], nxt[..., 1] - poly[..., 1]
@@ -203,14 +212,20 @@ class Scene:
         # unit inward normals (CCW polygon: inward is the left normal), 0 on padded edges
         inx = np.where(degenerate, 0.0, -ey / safe)
         iny = np.where(degenerate, 0.0, ex / safe)
+        out: dict[str, np.ndarray] = {}
+        for k, v in p.items():  # (B, K) -> (K, B, 1, 1)
+            v4 = np.ascontiguousarray(v.T)[..., None, None]
+            out[k] = v4.astype(cdtype if np.iscomplexobj(v4) else dtype)
+        out["e_inv"] = np.ascontiguousarray(np.stack([1.0 / e[..., 2], 1.0 / e[..., 3]], axis=-1).transpose(
+            1, 0, 2)[:, :, None, None, :], dtype=dtype)  # (Ke, B, 1, 1, 2)
         tr = (1, 2, 0)  # (B, Kp, V) -> (Kp, V, B)
-        p["p_vx"], p["p_vy"] = poly[..., 0].transpose(tr), poly[..., 1].transpose(tr)
-        p["p_inx"], p["p_iny"] = inx.transpose(tr), iny.transpose(tr)
-        p["p_ex"], p["p_ey"] = ex.transpose(tr), ey.transpose(tr)
-        p["p_len"] = length.transpose(tr)
-        p["p_deg"] = degenerate.transpose(tr)
-        out = {k: np.ascontiguousarray(v, dtype=bool if v.dtype == bool else dtype) for k, v in p.items()}
-        cache[key] = out
+        pv = (poly[..., 0] + 1j * poly[..., 1]).transpose(tr)[..., None, None]
+        pn = (inx - 1j * iny).transpose(tr)[..., None, None]  # conj of the inward normal
+        out["p_v"] = np.ascontiguousarray(pv, dtype=cdtype)
+        out["p_cn"] = np.ascontiguousarray(pn, dtype=cdtype)
+        # float64 (B, Kp, V) arrays for the clearance code
+        out["p_inx"], out["p_iny"], out["p_ex"], out["p_ey"], out["p_deg"] = inx, iny, ex, ey, degenerate
+        cache[dtype] = out
         return out
 
 
@@ -354,15 +369,16 @@ def cast_rays(origins: np.ndarray, angles: np.ndarray, max_range: np.ndarray, sc
     Args:
         origins: (B, N, R, 2) world-frame ray starts [m]; the rays of robot n are owned by robot n.
         angles: (B, N, R) world-frame directions [rad].
-        max_range: (N,) [m]; hits farther than this are reported as misses.
+        max_range: (N,) [m] (or a scalar); hits farther than this are reported as misses.
         scene: static obstacles of the B worlds.
         boxes: (B, N, 5) robot bodies (:func:`body_boxes`).
         include_robots: whether rays hit the other robots' bodies. A ray never hits its own robot.
-        precision: "auto" (float64 for small batches, float32 above ~1.3e5 ray-shape pairs),
+        precision: "auto" (float64 for small batches, float32 from about 1.3e5 ray-shape pairs on),
             "float32" or "float64". Results are always float64 arrays.
 
     Returns:
-        :class:`RayHits` with (B, N, R) arrays.
+        :class:`RayHits` with (B, N, R) arrays. A ray starting inside a solid shape (circle,
+        ellipse, polygon, other robot) hits it at distance 0 with cos_incidence 1.
     """
     origins = np.asarray(origins, dtype=np.float64)
     angles = np.asarray(angles, dtype=np.float64)
@@ -375,182 +391,234 @@ def cast_rays(origins: np.ndarray, angles: np.ndarray, max_range: np.ndarray, sc
         raise _fail("scene.batch", scene.batch, f"must equal the rays' batch size {b}")
     boxes = _check_boxes(boxes, b, n)
     rmax = np.broadcast_to(np.asarray(max_range, dtype=np.float64), (n,))
-    ox, oy = origins[..., 0], origins[..., 1]
-    dx, dy = np.cos(angles)[None], np.sin(angles)[None]
-    dist, cos_inc, robot = _trace(ox, oy, dx, dy, rmax, scene, boxes, include_robots, True, precision)
+    if not np.all(rmax > 0):
+        raise _fail("max_range", max_range, "must be > 0")
+    o = origins[..., 0] + 1j * origins[..., 1]
+    d = np.exp(1j * angles)[None]
+    dist, cos_inc, robot = _trace(o, d, rmax, scene, boxes, include_robots, True, precision)
     return RayHits(dist, cos_inc, robot)
 
 
-def _trace(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, rmax: np.ndarray, scene: Scene,
-           boxes: np.ndarray, include_robots: bool, details: bool,
+def _trace(o: np.ndarray, d: np.ndarray, rmax: np.ndarray | None, scene: Scene, boxes: np.ndarray,
+           include_robots: bool, details: bool,
            precision: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Shared ray kernel.
+    """Shared ray kernel (complex numbers x + iy for points and directions).
 
-    ox, oy: (B, N, G) origins; dx, dy: (Rr, B, N, G) unit directions (Rr rays share each origin).
-    Returns the nearest distance over the Rr rays of each origin group, (B, N, G), inf for no hit
-    within rmax[n]; with ``details`` also |cos incidence| and the robot index of that nearest hit.
-    For Rr == 1 this is simply the per-ray result.
+    o: (B, N, G) complex origins; d: (Rr, B, N, G) complex unit directions (Rr rays share each
+    origin). Returns the nearest distance over the Rr rays of each origin, (B, N, G), inf where
+    nothing is hit within rmax[n] (rmax None: no cut-off, misses are inf or > 1e20); with
+    ``details`` also |cos incidence| and the robot index of that hit. For Rr == 1 this is simply
+    the per-ray result.
     """
-    rr, b, n, g = dx.shape
-    k_total = (scene.circles.shape[1] + scene.ellipses.shape[1] + scene.segments.shape[1]
-               + scene.polygons.shape[1] * scene.polygons.shape[2] // 2 + (n if include_robots else 0))
-    per_world = max(1, rr * n * g * max(k_total, 1))
-    dtype = _pick_dtype(precision, per_world * b)
-    prep = scene._prepared(dtype)
-    kinds = [scene.circles.shape[1] > 0, scene.ellipses.shape[1] > 0, scene.polygons.shape[1] > 0,
-             scene.segments.shape[1] > 0, include_robots and n > 1]
+    rr, b, n, g = d.shape
+    kinds = (scene.circles.shape[1], scene.ellipses.shape[1], scene.polygons.shape[1] * scene.polygons.shape[2],
+             scene.segments.shape[1], n if include_robots and n > 1 else 0)
+    per_world = rr * n * g * (sum(kinds) or 1)
+    if precision == "auto":
+        dtype = np.float32 if per_world * b >= _FLOAT32_MIN_PAIRS else np.float64
+    else:
+        dtype = _pick_dtype(precision, 0)
+    cdtype = np.complex64 if dtype is np.float32 else np.complex128
+    prep = scene._prep_cache.get(dtype) or scene._prepared(dtype)
     box_prep = _box_prep(boxes, dtype) if kinds[_BOX_TYPE] else None
-    dist = np.empty((b, n, g), dtype=np.float64)
-    cos_inc = np.empty((b, n, g), dtype=np.float64) if details else None
-    robot = np.empty((b, n, g), dtype=np.int64) if details else None
     chunk = max(1, _CHUNK_ELEMENTS // per_world)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for b0 in range(0, b, chunk):
-            b1 = min(b, b0 + chunk)
-            sl = slice(b0, b1)
-            cox, coy = ox[sl].astype(dtype), oy[sl].astype(dtype)
-            cdx, cdy = dx[:, sl].astype(dtype), dy[:, sl].astype(dtype)
-            res = _trace_chunk(cox, coy, cdx, cdy, prep, box_prep, sl, kinds, details)
-            dist[sl] = res[0]
-            if details:
-                cos_inc[sl] = res[1]
-                robot[sl] = res[2]
-    miss = ~(dist <= rmax[:, None])
-    dist[miss] = np.inf
-    if details:
-        cos_inc[miss] = 1.0
-        robot[miss] = -1
+        if chunk >= b:
+            if o.dtype != cdtype:
+                o, d = o.astype(cdtype), d.astype(cdtype)
+            dist, cos_inc, robot = _trace_chunk(o, d, prep, box_prep, kinds, details)
+            if dist.dtype != np.float64:
+                dist = dist.astype(np.float64)
+        else:
+            dist = np.empty((b, n, g), dtype=np.float64)
+            cos_inc = np.empty((b, n, g), dtype=np.float64) if details else None
+            robot = np.empty((b, n, g), dtype=np.int64) if details else None
+
+            def work(b0: int) -> None:
+                sl = slice(b0, min(b, b0 + chunk))
+                cprep = {k: (v[:, :, sl] if k.startswith("p_") else v[:, sl]) for k, v in prep.items()
+                         if v.ndim >= 4}
+                cbox = None if box_prep is None else {k: (v if k == "own" else v[:, sl]) for k, v in box_prep.items()}
+                with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                    res = _trace_chunk(o[sl].astype(cdtype), d[:, sl].astype(cdtype), cprep, cbox, kinds, details)
+                dist[sl] = res[0]
+                if details:
+                    cos_inc[sl] = res[1]
+                    robot[sl] = res[2]
+
+            _run_chunks(work, range(0, b, chunk))
+    if rmax is not None:
+        miss = ~(dist <= rmax[:, None])
+        if details:
+            dist[miss] = np.inf
+            cos_inc[miss] = 1.0
+            robot[miss] = -1
+        else:
+            np.copyto(dist, np.inf, where=miss)
     return dist, cos_inc, robot
 
 
-def _box_prep(boxes: np.ndarray, dtype: type) -> dict[str, np.ndarray]:
-    bt = boxes.transpose(1, 0, 2)  # (N, B, 5)
-    th = bt[..., 2]
-    return {
-        "x": bt[..., 0].astype(dtype), "y": bt[..., 1].astype(dtype),
-        "cos": np.cos(th).astype(dtype), "sin": np.sin(th).astype(dtype),
-        "hl": bt[..., 3].astype(dtype), "hw": bt[..., 4].astype(dtype),
-    }
+_OWN_CACHE: dict[tuple[int, type], np.ndarray] = {}
+_POOL: list = [None, 0, 0]  # executor, its pid, its size
 
 
-def _k4(a: np.ndarray, sl: slice) -> np.ndarray:
-    """(K, B) parameter -> (K, Bc, 1, 1) for origin-level broadcasting."""
-    x = a[:, sl]
-    return x.reshape(x.shape + (1, 1))
+def set_num_threads(n: int | None) -> None:
+    """Threads used by the ray kernel for large batches (several chunks of worlds).
 
-
-def _trace_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, prep: dict[str, np.ndarray],
-                 box: dict[str, np.ndarray] | None, sl: slice, kinds: list[bool],
-                 details: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Nearest hits for one chunk of worlds. Arrays: origins (Bc, N, G), directions (Rr, Bc, N, G).
-
-    Each shape type yields V (K, Rr, Bc, N, G): hit distance, NaN or > 1e20 for a miss, 0 for a
-    ray starting inside a solid shape.
+    ``None`` restores the default: the ``FORMATION_ENV_GEOMETRY_THREADS`` environment variable,
+    else min(4, CPU count). 1 disables threading. Results do not depend on the thread count.
     """
-    big = ox.dtype.type(_BIG)
-    nbig = ox.dtype.type(-_BIG)
-    zero = ox.dtype.type(0.0)
-    dxe, dye = dx[None], dy[None]  # (1, Rr, Bc, N, G)
+    global _NUM_THREADS
+    if n is None:
+        _NUM_THREADS = _default_threads()
+        return
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise _fail("num_threads", n, "must be an integer >= 1 (or None)")
+    _NUM_THREADS = int(n)
+
+
+def _default_threads() -> int:
+    env = os.environ.get("FORMATION_ENV_GEOMETRY_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError as exc:
+            raise _fail("FORMATION_ENV_GEOMETRY_THREADS", env, "must be an integer >= 1") from exc
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+_NUM_THREADS = _default_threads()
+
+
+def _run_chunks(work: Callable[[int], None], starts: range) -> None:
+    """Run work(b0) for every chunk start, on a thread pool when several threads are allowed.
+
+    NumPy releases the GIL inside its ufunc loops, so chunks overlap on several cores. The pool is
+    re-created after a fork (a forked child does not inherit the parent's threads).
+    """
+    threads = min(_NUM_THREADS, len(starts))
+    if threads <= 1:
+        for b0 in starts:
+            work(b0)
+        return
+    pool, pid, size = _POOL
+    if pool is None or pid != os.getpid() or size != threads:
+        if pool is not None and pid == os.getpid():
+            pool.shutdown(wait=False)
+        pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="formation_env_geometry")
+        _POOL[:] = [pool, os.getpid(), threads]
+    for future in [pool.submit(work, b0) for b0 in starts]:
+        future.result()
+
+
+def _box_prep(boxes: np.ndarray, dtype: type) -> dict[str, np.ndarray]:
+    """Robot boxes in kernel layout: centre and conj(rotation) (N, B, 1, 1), half-extents (N, B, 1, 1, 2)."""
+    bt = boxes.transpose(1, 0, 2)[:, :, None, None, :]  # (N, B, 1, 1, 5) view
+    n = boxes.shape[1]
+    own = _OWN_CACHE.get((n, dtype))
+    if own is None:
+        own = np.zeros((n, 1, 1, n, 1), dtype=dtype)
+        own[np.arange(n), 0, 0, np.arange(n)] = _BIG
+        _OWN_CACHE[(n, dtype)] = own
+    c = bt[..., 0] + 1j * bt[..., 1]
+    crot = np.exp(-1j * bt[..., 2])
+    ext = bt[..., 3:5]
+    if dtype is np.float32:
+        c, crot, ext = c.astype(np.complex64), crot.astype(np.complex64), ext.astype(np.float32)
+    # own: (N, 1, 1, N, 1), +BIG where the box belongs to the ray's robot
+    return {"c": c, "crot": crot, "ext": ext, "own": own}
+
+
+def _pairs(z: np.ndarray) -> np.ndarray:
+    """View a contiguous complex array (...) as a float array (..., 2)."""
+    return z.view(z.real.dtype).reshape(z.shape + (2,))
+
+
+def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box: dict[str, np.ndarray] | None,
+                 kinds: tuple[int, ...],
+                 details: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Nearest hits for one chunk of worlds: origins o (Bc, N, G), directions d (Rr, Bc, N, G).
+
+    ``prep`` and ``box`` hold the chunk's shape parameters. Each shape type yields V
+    (K, Rr, Bc, N, G): the hit distance; NaN or > 1e20 for a miss; 0 for a ray starting inside a
+    solid shape.
+    """
+    ft = o.real.dtype.type
+    big, nbig, zero = ft(_BIG), ft(-_BIG), ft(0.0)
+    de = d[None]  # (1, Rr, Bc, N, G)
     values: list[np.ndarray | None] = [None] * 5
 
-    if kinds[0]:  # circles: |o + t d - c|^2 = r^2 with w = c - o
-        wx = _k4(prep["c_x"], sl) - ox
-        wy = _k4(prep["c_y"], sl) - oy
-        cc = wx * wx + wy * wy - _k4(prep["c_r2"], sl)
-        outside = (cc > 0).astype(ox.dtype)[:, None]
-        bp = wx[:, None] * dxe + wy[:, None] * dye
+    if kinds[0]:  # circles: |o + t d - c|^2 = r^2; wc = conj(c - o)
+        wc = prep["c_cc"] - np.conj(o)
+        cc = (wc * np.conj(wc)).real - prep["c_r2"]
+        bp = (wc[:, None] * de).real  # (c - o) . d
         tn = bp - np.sqrt(bp * bp - cc[:, None])
-        values[0] = np.maximum(tn, tn * nbig) * outside
+        values[0] = np.maximum(tn, tn * nbig) * (cc > 0)[:, None]
 
     if kinds[1]:  # ellipses, exact, in the unit-circle frame of each ellipse
-        rx = _k4(prep["e_x"], sl) - ox
-        ry = _k4(prep["e_y"], sl) - oy
-        ca, sa = prep["e_ca"][:, sl], prep["e_sa"][:, sl]
-        cb, sb = prep["e_cb"][:, sl], prep["e_sb"][:, sl]
-        ca4, sa4, cb4, sb4 = (x.reshape(x.shape + (1, 1)) for x in (ca, sa, cb, sb))
-        px = ca4 * rx + sa4 * ry
-        py = cb4 * ry - sb4 * rx
-        cq = px * px + py * py - 1
-        outside = (cq > 0).astype(ox.dtype)[:, None]
-        ca5, sa5, cb5, sb5 = (x.reshape(x.shape[:1] + (1,) + x.shape[1:] + (1, 1)) for x in (ca, sa, cb, sb))
-        qx = ca5 * dxe + sa5 * dye
-        qy = cb5 * dye - sb5 * dxe
-        aq = qx * qx + qy * qy
-        bq = px[:, None] * qx + py[:, None] * qy
+        crot, inv = prep["e_crot"], prep["e_inv"]  # (K, Bc, 1, 1), (K, Bc, 1, 1, 2)
+        pu = (_pairs((prep["e_c"] - o) * crot) * inv).view(o.dtype)[..., 0]  # (c - o) in the unit frame
+        pc = np.conj(pu)
+        cq = (pu * pc).real - 1
+        qu = (_pairs(de * crot[:, None]) * inv[:, None]).view(o.dtype)[..., 0]  # (K, Rr, Bc, N, G)
+        aq = (qu * np.conj(qu)).real
+        bq = (pc[:, None] * qu).real
         tn = (bq - np.sqrt(bq * bq - aq * cq[:, None])) / aq
-        values[1] = np.maximum(tn, tn * nbig) * outside
+        values[1] = np.maximum(tn, tn * nbig) * (cq > 0)[:, None]
 
-    if kinds[2]:  # convex polygons: half-plane clipping with unit inward normals
-        vx, vy = prep["p_vx"][:, :, sl], prep["p_vy"][:, :, sl]  # (Kp, V, Bc)
-        inx, iny = prep["p_inx"][:, :, sl], prep["p_iny"][:, :, sl]
-        sh6 = inx.shape + (1, 1)
-        sh7 = inx.shape[:2] + (1,) + inx.shape[2:] + (1, 1)
-        inx6, iny6 = inx.reshape(sh6), iny.reshape(sh6)
-        num = inx6 * (vx.reshape(sh6) - ox) + iny6 * (vy.reshape(sh6) - oy)  # (Kp, V, Bc, N, G)
-        den = inx.reshape(sh7) * dxe[None] + iny.reshape(sh7) * dye[None]  # (Kp, V, Rr, Bc, N, G)
-        rt = num[:, :, None] / den
+    if kinds[2]:  # convex polygons: half-plane clipping with unit inward normals n (cn = conj(n))
+        cn = prep["p_cn"]  # (Kp, V, Bc, 1, 1)
+        num = ((prep["p_v"] - o) * cn).real[:, :, None]  # n . (v - o)
+        den = (cn[:, :, None] * de[None]).real  # n . d, (Kp, V, Rr, Bc, N, G)
+        rt = num / den
         sg = np.copysign(big, den)
         t_enter = np.fmax.reduce(np.minimum(rt, sg), axis=1, initial=-np.inf)
         t_exit = np.fmin.reduce(np.maximum(rt, sg), axis=1, initial=np.inf)
-        values[2] = np.maximum(np.maximum(np.maximum(t_enter, (t_enter - t_exit) * big), t_exit * nbig), zero)
+        v = np.maximum(t_enter, zero)
+        values[2] = np.maximum(v, (v - t_exit) * big)
 
-    if kinds[3]:  # segments
-        w0x = _k4(prep["s_x0"], sl) - ox
-        w0y = _k4(prep["s_y0"], sl) - oy
-        w1x = _k4(prep["s_x1"], sl) - ox
-        w1y = _k4(prep["s_y1"], sl) - oy
-        tnum = (w0x * w1y - w0y * w1x)[:, None]
-        c0 = w0x[:, None] * dye - w0y[:, None] * dxe
-        c1 = w1x[:, None] * dye - w1y[:, None] * dxe
+    if kinds[3]:  # segments p0 -> p1
+        oc = np.conj(o)
+        cw0 = prep["s_cp0"] - oc  # conj(p0 - o)
+        cw1 = prep["s_cp1"] - oc
+        tnum = (cw0 * np.conj(cw1)).imag[:, None]  # (p0 - o) x (p1 - o)
+        c0 = (cw0[:, None] * de).imag  # (p0 - o) x d
+        c1 = (cw1[:, None] * de).imag
         t = tnum / (c0 - c1)
         values[3] = np.maximum(np.maximum(t, t * nbig), (c0 * c1) * big)
 
     if kinds[4]:  # other robots' boxes: slab test in each box frame
-        bx, by = _k4(box["x"], sl), _k4(box["y"], sl)
-        bc, bs = box["cos"][:, sl], box["sin"][:, sl]
-        bc4, bs4 = bc.reshape(bc.shape + (1, 1)), bs.reshape(bs.shape + (1, 1))
-        hl, hw = _k4(box["hl"], sl), _k4(box["hw"], sl)
-        rx = ox - bx
-        ry = oy - by
-        u = bc4 * rx + bs4 * ry
-        w = bc4 * ry - bs4 * rx
-        n_rob = ox.shape[1]
-        lo_u, hi_u, lo_w, hi_w = -hl - u, hl - u, -hw - w, hw - w  # (N, Bc, N, G)
-        own = np.arange(n_rob)
-        for arr in (lo_u, hi_u, lo_w, hi_w):
-            arr[own, :, own] = big  # a robot's rays never hit its own box
-        bc5 = bc.reshape(bc.shape[:1] + (1,) + bc.shape[1:] + (1, 1))
-        bs5 = bs.reshape(bc5.shape)
-        iu = 1 / (bc5 * dxe + bs5 * dye)
-        iw = 1 / (bc5 * dye - bs5 * dxe)
-        a1, a2 = lo_u[:, None] * iu, hi_u[:, None] * iu
-        b1, b2 = lo_w[:, None] * iw, hi_w[:, None] * iw
-        t_enter = np.fmax(np.fmin(a1, a2), np.fmin(b1, b2))
-        t_exit = np.fmin(np.fmax(a1, a2), np.fmax(b1, b2))
-        values[4] = np.maximum(np.maximum(np.maximum(t_enter, (t_enter - t_exit) * big), t_exit * nbig), zero)
+        crot, ext = box["crot"], box["ext"]  # (N, Bc, 1, 1), (N, Bc, 1, 1, 2)
+        rel = _pairs((o - box["c"]) * crot)  # (N, Bc, N, G, 2)
+        lo, hi = -ext - rel, ext - rel
+        inv = 1 / _pairs(de * crot[:, None])  # (N, Rr, Bc, N, G, 2)
+        a1, a2 = lo[:, None] * inv, hi[:, None] * inv
+        tmin, tmax = np.fmin(a1, a2), np.fmax(a1, a2)
+        t_enter = np.fmax(tmin[..., 0], tmin[..., 1])
+        t_exit = np.fmin(tmax[..., 0], tmax[..., 1])
+        v = np.maximum(t_enter, zero)
+        values[4] = np.maximum(v, (v - t_exit) * big) + box["own"]  # never the robot's own box
 
     present = [i for i in range(5) if values[i] is not None]
-    rr, bc_, n_, g_ = dx.shape
     if not present:
-        inf = np.full((bc_, n_, g_), np.inf)
+        inf = np.full(o.shape, np.inf)
         return inf, (np.ones_like(inf) if details else None), (np.full(inf.shape, -1) if details else None)
     mins = [np.fmin.reduce(values[i], axis=0, initial=np.inf) for i in present]  # each (Rr, Bc, N, G)
     if not details:
         best = mins[0]
         for m in mins[1:]:
             np.minimum(best, m, out=best)
-        return best.min(axis=0), None, None
+        return (best[0] if best.shape[0] == 1 else best.min(axis=0)), None, None
 
     stacked = np.stack(mins)  # (T, Rr, Bc, N, G)
     type_idx = np.argmin(stacked, axis=0)
     per_ray = np.take_along_axis(stacked, type_idx[None], axis=0)[0]  # (Rr, Bc, N, G)
-    ray_idx = np.argmin(per_ray, axis=0)  # (Bc, N, G)
-    t = np.take_along_axis(per_ray, ray_idx[None], axis=0)[0]
-    t_type = np.asarray(present)[np.take_along_axis(type_idx, ray_idx[None], axis=0)[0]]
-    sdx = np.take_along_axis(dx, ray_idx[None], axis=0)[0]
-    sdy = np.take_along_axis(dy, ray_idx[None], axis=0)[0]
-    hx, hy = ox + t * sdx, oy + t * sdy
-    bidx = np.arange(sl.stop - sl.start)[:, None, None]
+    ray_idx = np.argmin(per_ray, axis=0)[None]  # (1, Bc, N, G)
+    t = np.take_along_axis(per_ray, ray_idx, axis=0)[0]
+    t_type = np.asarray(present)[np.take_along_axis(type_idx, ray_idx, axis=0)[0]]
+    ds = np.take_along_axis(d, ray_idx, axis=0)[0].astype(np.complex128)
+    h = o.astype(np.complex128) + np.where(np.isfinite(t), t, 0.0) * ds
+    bidx = np.arange(o.shape[0])[:, None, None]
     cos_inc = np.ones(t.shape, dtype=np.float64)
     robot = np.full(t.shape, -1, dtype=np.int64)
     for ti in present:
@@ -558,54 +626,44 @@ def _trace_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray,
         if not np.any(sel):
             continue
         v = values[ti]
-        vk = np.take_along_axis(v, np.broadcast_to(ray_idx, (v.shape[0],) + ray_idx.shape)[:, None], axis=1)[:, 0]
+        vk = np.take_along_axis(v, np.broadcast_to(ray_idx[None], (v.shape[0],) + ray_idx.shape), axis=1)[:, 0]
         k = np.argmin(np.where(np.isnan(vk), np.inf, vk), axis=0)  # (Bc, N, G)
-        c = _incidence(ti, k, bidx, sl, hx, hy, sdx, sdy, prep, box)
-        np.copyto(cos_inc, c, where=sel)
+        np.copyto(cos_inc, _incidence(ti, k, bidx, h, ds, prep, box), where=sel)
         if ti == _BOX_TYPE:
             robot[sel] = k[sel]
     cos_inc[~(t > 0)] = 1.0  # inside a solid shape (or no hit): head-on by convention
-    return t, cos_inc, robot
+    return t.astype(np.float64), cos_inc, robot
 
 
-def _incidence(ti: int, k: np.ndarray, bidx: np.ndarray, sl: slice, hx: np.ndarray, hy: np.ndarray,
-               dx: np.ndarray, dy: np.ndarray, prep: dict[str, np.ndarray],
+def _incidence(ti: int, k: np.ndarray, b: np.ndarray, h: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray],
                box: dict[str, np.ndarray] | None) -> np.ndarray:
-    """|cos| between ray direction and surface normal of shape k (of type ti) at hit point h."""
-    b = bidx + sl.start
+    """|cos| between the ray direction d and the surface normal of shape k (of type ti) at hit point h."""
     if ti == 0:
-        nx, ny = hx - prep["c_x"][k, b], hy - prep["c_y"][k, b]
+        nrm = h - prep["c_c"][k, b, 0, 0]
     elif ti == 1:
-        rx, ry = hx - prep["e_x"][k, b], hy - prep["e_y"][k, b]
-        c, s = prep["e_cos"][k, b], prep["e_sin"][k, b]
-        a, bb = prep["e_a"][k, b], prep["e_b"][k, b]
-        lx, ly = (c * rx + s * ry) / (a * a), (c * ry - s * rx) / (bb * bb)  # local normal
-        nx, ny = c * lx - s * ly, s * lx + c * ly
+        crot = prep["e_crot"][k, b, 0, 0].astype(np.complex128)
+        loc = (h - prep["e_c"][k, b, 0, 0]) * crot
+        inv = prep["e_inv"][k, b, 0, 0].astype(np.float64)  # (..., 2)
+        nrm = (loc.real * inv[..., 0] ** 2 + 1j * loc.imag * inv[..., 1] ** 2) * np.conj(crot)
     elif ti == 2:
-        vx, vy = prep["p_vx"][k, :, b], prep["p_vy"][k, :, b]  # (Bc, N, G, V)
-        inx, iny = prep["p_inx"][k, :, b], prep["p_iny"][k, :, b]
-        dist_in = inx * (hx[..., None] - vx) + iny * (hy[..., None] - vy)  # >= 0 inside
-        dist_in = np.where(prep["p_deg"][k, :, b], np.inf, dist_in)
-        e = np.argmin(dist_in, axis=-1)[..., None]
-        nx = np.take_along_axis(inx, e, axis=-1)[..., 0]
-        ny = np.take_along_axis(iny, e, axis=-1)[..., 0]
+        cn = prep["p_cn"][k, :, b, 0, 0].astype(np.complex128)  # (Bc, N, G, V)
+        inside = ((h[..., None] - prep["p_v"][k, :, b, 0, 0]) * cn).real  # >= 0 inside, 0 on the hit edge
+        inside = np.where(cn == 0, np.inf, inside)
+        e = np.argmin(inside, axis=-1)[..., None]
+        nrm = np.conj(np.take_along_axis(cn, e, axis=-1)[..., 0])
     elif ti == 3:
-        ex = prep["s_x1"][k, b] - prep["s_x0"][k, b]
-        ey = prep["s_y1"][k, b] - prep["s_y0"][k, b]
-        nx, ny = -ey, ex
+        nrm = 1j * (prep["s_p1"][k, b, 0, 0] - prep["s_p0"][k, b, 0, 0])
     else:
         assert box is not None
-        c, s = box["cos"][k, b], box["sin"][k, b]
-        rx, ry = hx - box["x"][k, b], hy - box["y"][k, b]
-        u = np.abs(c * rx + s * ry) / box["hl"][k, b]
-        w = np.abs(c * ry - s * rx) / box["hw"][k, b]
-        xface = u >= w
-        nx, ny = np.where(xface, c, -s), np.where(xface, s, c)
-    nx = nx.astype(np.float64)
-    ny = ny.astype(np.float64)
-    norm = np.hypot(nx, ny)
+        crot = box["crot"][k, b, 0, 0].astype(np.complex128)
+        ext = box["ext"][k, b, 0, 0].astype(np.float64)
+        loc = (h - box["c"][k, b, 0, 0]) * crot
+        dl = d * crot
+        xface = np.abs(loc.real) * ext[..., 1] >= np.abs(loc.imag) * ext[..., 0]
+        return np.where(xface, np.abs(dl.real), np.abs(dl.imag))
+    nrm = nrm.astype(np.complex128)
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.abs(nx * dx + ny * dy) / norm
+        out = np.abs((np.conj(nrm) * d).real) / np.abs(nrm)
     return np.where(np.isfinite(out), np.minimum(out, 1.0), 1.0)
 
 
@@ -808,8 +866,9 @@ def _box_vs_boxes(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     overlap = ~np.any(sep > 0.0, axis=-1)
     pi = (cx[:, iu, None], cy[:, iu, None], c[:, iu, None], s[:, iu, None], hl[:, iu, None], hw[:, iu, None])
     pj = (cx[:, ju, None], cy[:, ju, None], c[:, ju, None], s[:, ju, None], hl[:, ju, None], hw[:, ju, None])
-    d_ij = _point_box_sdf(corners[:, iu, :, 0], corners[:, iu, :, 1], *pj).min(axis=-1)
-    d_ji = _point_box_sdf(corners[:, ju, :, 0], corners[:, ju, :, 1], *pi).min(axis=-1)
+    kx, ky = corners[..., 0], corners[..., 1]
+    d_ij = _point_box_sdf(kx[:, iu], ky[:, iu], *pj).min(axis=-1)
+    d_ji = _point_box_sdf(kx[:, ju], ky[:, ju], *pi).min(axis=-1)
     dist = np.where(overlap, 0.0, np.maximum(np.minimum(d_ij, d_ji), 0.0))
     return dist, overlap
 
@@ -848,9 +907,8 @@ def _box_obstacle_distance(boxes: np.ndarray, scene: Scene) -> np.ndarray:
     if scene.polygons.shape[1]:
         prep = scene._prepared(np.float64)
         vx, vy = scene.polygons[:, None, :, :, 0], scene.polygons[:, None, :, :, 1]  # (B, 1, Kp, V)
-        tr = (2, 0, 1)  # (Kp, V, B) -> (B, Kp, V)
-        inx, iny = prep["p_inx"].transpose(tr)[:, None], prep["p_iny"].transpose(tr)[:, None]
-        pex, pey = prep["p_ex"].transpose(tr)[:, None], prep["p_ey"].transpose(tr)[:, None]
+        inx, iny = prep["p_inx"][:, None], prep["p_iny"][:, None]
+        pex, pey = prep["p_ex"][:, None], prep["p_ey"][:, None]
         c5, s5, cx5, cy5, hl5, hw5 = (x[..., None] for x in (c, s, cx, cy, hl, hw))  # (B, N, 1, 1)
         # SAT on the box axes: polygon extent vs box extent
         overlap = np.ones((b, n, scene.polygons.shape[1]), dtype=bool)
@@ -885,10 +943,10 @@ def _box_obstacle_distance(boxes: np.ndarray, scene: Scene) -> np.ndarray:
         overlap = origin_inside | (d_unit <= 1.0)
         d_corner = point_ellipse_distance(lx, ly, ea[..., None], eb[..., None]).min(axis=-1)
         # faces: outward normal nrm, support point of the ellipse in direction -nrm
-        nfx = np.stack([c, -s, -c, s], axis=-1)[:, :, None]  # (B, N, 1, 4) front, left, rear, right
-        nfy = np.stack([s, c, -s, -c], axis=-1)[:, :, None]
-        hn = np.stack([hl, hw, hl, hw], axis=-1)[:, :, None]
-        ht = np.stack([hw, hl, hw, hl], axis=-1)[:, :, None]
+        nfx = np.concatenate([c, -s, -c, s], axis=-1)[:, :, None]  # (B, N, 1, 4) front, left, rear, right
+        nfy = np.concatenate([s, c, -s, -c], axis=-1)[:, :, None]
+        hn = np.concatenate([hl, hw, hl, hw], axis=-1)[:, :, None]
+        ht = np.concatenate([hw, hl, hw, hl], axis=-1)[:, :, None]
         n1 = nfx * eco[..., None] + nfy * esi[..., None]  # normal in ellipse frame
         n2 = nfy * eco[..., None] - nfx * esi[..., None]
         sup = np.sqrt((ea[..., None] * n1) ** 2 + (eb[..., None] * n2) ** 2)
@@ -960,11 +1018,10 @@ def points_clearance(points: np.ndarray, radius: np.ndarray | float, scene: Scen
         best = np.minimum(best, d.min(axis=-1))
     if scene.polygons.shape[1]:
         prep = scene._prepared(np.float64)
-        tr = (2, 0, 1)
         vx, vy = scene.polygons[:, None, :, :, 0], scene.polygons[:, None, :, :, 1]  # (B, 1, Kp, V)
-        inx, iny = prep["p_inx"].transpose(tr)[:, None], prep["p_iny"].transpose(tr)[:, None]
-        pex, pey = prep["p_ex"].transpose(tr)[:, None], prep["p_ey"].transpose(tr)[:, None]
-        deg = prep["p_deg"].transpose(tr)[:, None]
+        inx, iny = prep["p_inx"][:, None], prep["p_iny"][:, None]
+        pex, pey = prep["p_ex"][:, None], prep["p_ey"][:, None]
+        deg = prep["p_deg"][:, None]
         qx, qy = px[..., None], py[..., None]  # (B, M, 1, 1)
         d_out = _point_segment_distance(qx, qy, vx, vy, pex, pey).min(axis=-1)
         depth = np.where(deg, np.inf, inx * (qx - vx) + iny * (qy - vy)).min(axis=-1)  # >= 0 inside

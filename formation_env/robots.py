@@ -8,7 +8,9 @@ Sources (see ``shared/docs/seed_facts.md`` §0.1, §1.7, §3.2):
   sonar range 0.10-3.5 m. Wheel radius 0.0625 m and track 0.33 m are approximations
   (the manuals were not available).
 * **Pioneer-2** (DX) — 8 sonars at 90, 50, 30, 10, -10, -30, -50, -90 deg (Table I, ARIA ``p2dx``),
-  body 0.511 x 0.425 m with its centre 0.0455 m behind the axle (ARIA front 210 mm, rear 301 mm);
+  body 0.44 x 0.38 m with its centre 0.04 m behind the axle (Stage ``pioneer2dx``; the paper says
+  "almost the same" size as the Pioneer-1 — ARIA's 0.511 m bumper-to-bumper length would make the
+  paper's 0.6 m Triangle overlap at the start);
   0.75 m/s, 1.74 rad/s (MobileSim p2de); sonar 0.10-5.0 m; wheel radius 0.0955 m, track 0.33 m.
 * **MiR200** — footprint x in [-0.454, 0.506] m, y in [-0.32, 0.32] m (move_base footprint),
   1.0 m/s, 1.5 rad/s, 2.0 m/s^2, 2.5 rad/s^2, wheel radius 0.0625 m, track 0.445208 m (MiR sim).
@@ -90,7 +92,7 @@ ROBOT_MODELS: dict[str, RobotModel] = {
         sonar_angles=_P1_ANGLES, sonar_positions=_P1_XY, range_min=0.10, range_max=3.5,
     ),
     "pioneer2": RobotModel(
-        name="pioneer2", half_length=0.2555, half_width=0.2125, center_offset=-0.0455,
+        name="pioneer2", half_length=0.22, half_width=0.19, center_offset=-0.04,
         v_max=0.75, omega_max=1.74, accel_max=0.3, alpha_max=1.74,
         wheel_radius=0.0955, track_width=0.33,
         sonar_angles=_P2_ANGLES, sonar_positions=_P2_XY, range_min=0.10, range_max=5.0,

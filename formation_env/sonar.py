@@ -176,12 +176,13 @@ class SonarParams:
         off = ray_offsets(self)
         rank = np.cumsum(self.valid, axis=1) - 1
         return {
-            "mx": self.mount_xy[..., 0], "my": self.mount_xy[..., 1],
-            "cm": np.cos(self.mount_angle), "sm": np.sin(self.mount_angle),
-            "co": np.cos(off)[:, None, None, None], "so": np.sin(off)[:, None, None, None],
+            "mount": self.mount_xy[..., 0] + 1j * self.mount_xy[..., 1],
+            "mount_rot": np.exp(1j * self.mount_angle),
+            "ray_rot": np.exp(1j * off)[:, None, None, None],
             "rank": rank, "count": np.maximum(self.valid.sum(axis=1), 1)[None, :, None],
             "rmin": self.range_min[:, None], "rmax": self.range_max[:, None],
             "cos_crit": np.cos(self.dropout_critical_angle),
+            "padded": bool(np.any(~self.valid)),
         }
 
 
@@ -212,13 +213,13 @@ def ray_offsets(params: SonarParams) -> np.ndarray:
 
 def _check_steps(step_index: np.ndarray, dt: float) -> np.ndarray:
     steps = np.asarray(step_index)
-    if steps.ndim != 1 or not (np.issubdtype(steps.dtype, np.integer) or steps.size == 0):
+    if steps.ndim != 1 or steps.dtype.kind not in "iu":
         raise ConfigError(f"step_index={step_index!r}: must be a (B,) integer array")
-    if np.any(steps < 0):
+    if steps.size and steps.min() < 0:
         raise ConfigError(f"step_index={step_index!r}: must be >= 0")
-    if not (np.isfinite(dt) and dt > 0):
+    if not (dt > 0 and np.isfinite(dt)):
         raise ConfigError(f"dt={dt!r}: must be finite and > 0")
-    return steps.astype(np.int64)
+    return steps
 
 
 def fired_mask(params: SonarParams, step_index: np.ndarray, dt: float) -> np.ndarray:
@@ -236,16 +237,15 @@ def fired_mask(params: SonarParams, step_index: np.ndarray, dt: float) -> np.nda
         step k if one of its instants lies in ((k-1) dt, k dt]. Padded transducers never fire.
     """
     steps = _check_steps(step_index, dt)
-    valid = params.valid[None]
     if params.firing_mode == "all":
-        return np.broadcast_to(valid, (steps.shape[0],) + params.valid.shape).copy()
+        return np.broadcast_to(params.valid, (steps.shape[0],) + params.valid.shape).copy()
     d = params._derived
     ratio = dt / params.fire_interval
     n_prev = np.floor(np.maximum(steps - 1, 0) * ratio + _SCHEDULE_EPS).astype(np.int64)
     n_now = np.floor(steps * ratio + _SCHEDULE_EPS).astype(np.int64)
     fired = ((d["rank"][None] - n_prev[:, None, None]) % d["count"]) < (n_now - n_prev)[:, None, None]
     fired |= (steps == 0)[:, None, None]
-    return fired & valid
+    return fired & params.valid
 
 
 def _check_inputs(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scene,
@@ -287,42 +287,32 @@ def sense(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scen
     if fired.shape[0] != poses.shape[0]:
         raise ConfigError(f"step_index: shape {np.shape(step_index)}: must have shape ({poses.shape[0]},)")
     d = params._derived
-    shape = poses.shape[:2] + params.valid.shape[1:]
+    shape = fired.shape
     z = rng.standard_normal(shape)
     u = rng.random(shape)
-    th = poses[..., 2:3]
-    c, s = np.cos(th), np.sin(th)  # (B, N, 1)
-    mx, my = d["mx"], d["my"]
-    ox = poses[..., 0:1] + c * mx - s * my
-    oy = poses[..., 1:2] + s * mx + c * my
-    tc = c * d["cm"] - s * d["sm"]  # boresight direction (B, N, S)
-    ts = s * d["cm"] + c * d["sm"]
-    co, so = d["co"], d["so"]
-    dx = co * tc - so * ts  # (Rr, B, N, S)
-    dy = co * ts + so * tc
+    rot = np.exp(1j * poses[..., 2:3])  # (B, N, 1)
+    o = (poses[..., 0:1] + 1j * poses[..., 1:2]) + rot * d["mount"]  # transducer positions (B, N, S)
+    dirs = d["ray_rot"] * (rot * d["mount_rot"])  # (Rr, B, N, S) unit ray directions
     dropout = params.dropout_probability > 0.0
-    t, cos_inc, _ = _trace(ox, oy, dx, dy, params.range_max, scene, boxes, True, dropout, params.precision)
+    t, cos_inc, _ = _trace(o, dirs, None, scene, boxes, True, dropout, params.precision)
     rmin, rmax = d["rmin"], d["rmax"]
-    echo = t <= rmax
-    r = np.minimum(t, rmax)  # no echo -> range_max
+    echo = t <= rmax  # else no echo: range_max
+    r = np.minimum(t, rmax)
     true_ranges = np.maximum(r, rmin)
     if params.noise_model == "proportional":
-        noisy = r + np.maximum(params.sigma_min, params.sigma_rel * r) * z
+        r = r + np.maximum(params.sigma_rel * r, params.sigma_min) * z
     elif params.noise_model == "cubic":
-        noisy = r + np.sqrt(params.cubic_coeff * r * r * r) * z
-    else:
-        noisy = r
-    reading = np.clip(noisy, rmin, rmax)
-    keep = ~echo
+        r = r + np.sqrt(params.cubic_coeff * r * r * r) * z
     if dropout:
-        keep |= (cos_inc < d["cos_crit"]) & (u < params.dropout_probability)
-    reading = np.where(keep, rmax, reading)
-    base = np.broadcast_to(rmax, shape) if previous is None else np.asarray(previous, dtype=np.float64)
-    ranges = np.where(fired, reading, base)
-    invalid = ~params.valid
-    if invalid.any():
-        ranges = np.where(invalid, rmax, ranges)
-        true_ranges = np.where(invalid, rmax, true_ranges)
+        echo &= (cos_inc >= d["cos_crit"]) | (u >= params.dropout_probability)
+    reading = np.where(echo, np.minimum(np.maximum(r, rmin), rmax), rmax)
+    if params.firing_mode == "all":
+        ranges = reading  # every valid transducer fired
+    else:
+        ranges = np.where(fired, reading, rmax if previous is None else np.asarray(previous, dtype=np.float64))
+    if d["padded"]:
+        ranges = np.where(params.valid, ranges, rmax)
+        true_ranges = np.where(params.valid, true_ranges, rmax)
     return SonarReading(ranges, fired, true_ranges)
 
 

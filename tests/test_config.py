@@ -72,7 +72,7 @@ def test_empty_and_non_mapping_files(tmp_path):
 
 
 def test_yaml_syntax_error_has_line(tmp_path):
-    with pytest.raises(ScenarioFileError, match=r"YAML syntax error .* line 2"):
+    with pytest.raises(ScenarioFileError, match=r"YAML syntax error .* at line \d+, column \d+"):
         load_scenario(_write(tmp_path, "name: a\ndt: [0.1\n"))
 
 

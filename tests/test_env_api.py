@@ -162,8 +162,8 @@ def test_bad_render_mode_and_options():
     with pytest.raises(ValueError, match=r"render_mode must be None or one of \['human', 'rgb_array'\]"):
         formation_env.parallel_env("random", render_mode="ansi")
     env = formation_env.parallel_env("random")
-    with pytest.raises(ValueError, match="reset options are not supported"):
-        env.reset(seed=0, options={"foo": 1})
+    with pytest.raises(TypeError, match="reset options must be a dict or None, got list"):
+        env.reset(seed=0, options=[1])
     env.reset(seed=0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

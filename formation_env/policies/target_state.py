@@ -176,6 +176,9 @@ class TargetStateGenerator:
             over the target-velocity vectors; ``closed_form``: over (v_l, omega_l)). 1 = no filter
             (the paper's case III). Paper/repo: 20.
         v_min: below this target speed [m/s] the heading is held and omega~ = 0.
+        filter_reference: also filter a reference (case II). Default False: the filter is an input
+            filter for *measured* leader data; a trajectory known in advance is exact and comes
+            with exact derivatives, which is the advantage of case II.
 
     Raises:
         ConfigError: bad ``source``, ``feedforward``, ``filter_window`` or ``v_min``.
@@ -187,6 +190,7 @@ class TargetStateGenerator:
         feedforward: FeedForward = "closed_form",
         filter_window: int = 20,
         v_min: float = 0.02,
+        filter_reference: bool = False,
     ) -> None:
         if source not in ("actual", "reference"):
             raise ConfigError(f"target source must be 'actual' or 'reference', got {source!r}")
@@ -200,6 +204,7 @@ class TargetStateGenerator:
         self.feedforward = feedforward
         self.filter_window = int(filter_window)
         self.v_min = float(v_min)
+        self.filter_reference = bool(filter_reference)
         self.reset()
 
     def reset(self) -> None:
@@ -235,6 +240,7 @@ class TargetStateGenerator:
             return None
         pose, v, omega, accel, alpha, used = state
         self._used_source = used
+        filtering = used == "actual" or self.filter_reference
         offset = np.asarray(packet.reference_offset, dtype=np.float64)
         if not np.all(np.isfinite(pose)) or not np.all(np.isfinite([v, omega, accel, alpha])):
             pose = np.nan_to_num(pose)
@@ -248,7 +254,7 @@ class TargetStateGenerator:
 
         if self.feedforward == "closed_form":
             self._buffer.append(np.array([v, omega]))
-            v_f, omega_f = np.mean(np.array(self._buffer), axis=0)
+            v_f, omega_f = np.mean(np.array(self._buffer), axis=0) if filtering else (v, omega)
             if used == "actual":
                 # a measured leader reports no accelerations: backward difference of the filtered input
                 if self._prev_filtered is not None:
@@ -260,7 +266,7 @@ class TargetStateGenerator:
         else:
             raw_vel = target_velocity(pose[2], v, omega, offset)
             self._buffer.append(raw_vel)
-            vel = np.mean(np.array(self._buffer), axis=0)
+            vel = np.mean(np.array(self._buffer), axis=0) if filtering else raw_vel
             acc = np.zeros(2) if self._prev_filtered is None else (vel - self._prev_filtered) / dt
             self._prev_filtered = vel
             omega_t = curvature_rate(vel, acc)

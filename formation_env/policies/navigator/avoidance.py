@@ -110,16 +110,25 @@ def classify(
 
 
 def avoidance_command(
-    flag: int, ranges: np.ndarray, groups: SonarGroups, thresholds: np.ndarray, cfg: NavigatorConfig
+    flag: int,
+    ranges: np.ndarray,
+    groups: SonarGroups,
+    thresholds: np.ndarray,
+    cfg: NavigatorConfig,
+    detected: np.ndarray | None = None,
 ) -> tuple[float, float]:
     """(v [m/s], omega [rad/s]) for an A-mode sub-mode [RECON, seed_facts 2.4 table].
 
     Front: slow, turn towards the side whose group has the longer clearance (left on a tie).
     Front-Left: slow, turn right. Front-Right: slow, turn left. Left / Right: v0, turn away in
     proportion to the intrusion (capped). Left-Right: v0, centre. Left-Front-Right: rotate in place
-    towards the longer side. Back: reverse straight.
+    towards the longer side. Back: reverse straight. Intrusions are measured on the ``detected``
+    sonars only (all sonars when ``None``), so that a tracking sonar seeing the leader does not
+    count.
     """
     ranges = np.asarray(ranges, dtype=np.float64)
+    det = np.ones(ranges.size, dtype=bool) if detected is None else np.asarray(detected, dtype=bool)
+    intrusion_all = np.where(det, thresholds - ranges, 0.0)
     left_clear = float(np.max(ranges[groups.left])) if groups.left.any() else 0.0
     right_clear = float(np.max(ranges[groups.right])) if groups.right.any() else 0.0
     side_sign = 1.0 if left_clear >= right_clear else -1.0
@@ -130,14 +139,15 @@ def avoidance_command(
     if flag == FLAG_FRONT_RIGHT:
         return cfg.v_slow, cfg.omega_avoid
     if flag == FLAG_LEFT:
-        intrusion = float(np.max((thresholds - ranges)[groups.left]))
+        intrusion = float(np.max(intrusion_all[groups.left]))
         return cfg.v0, -min(cfg.omega_side_max, cfg.k_side * max(intrusion, 0.0))
     if flag == FLAG_RIGHT:
-        intrusion = float(np.max((thresholds - ranges)[groups.right]))
+        intrusion = float(np.max(intrusion_all[groups.right]))
         return cfg.v0, min(cfg.omega_side_max, cfg.k_side * max(intrusion, 0.0))
     if flag == FLAG_LEFT_RIGHT:
-        s_l = float(np.min(ranges[groups.left]))
-        s_r = float(np.min(ranges[groups.right]))
+        s_l = float(np.min(np.where(det, ranges, np.inf)[groups.left]))
+        s_r = float(np.min(np.where(det, ranges, np.inf)[groups.right]))
+        s_l, s_r = min(s_l, 10.0), min(s_r, 10.0)
         return cfg.v0, float(np.clip(cfg.k_centre * (s_l - s_r), -cfg.omega_side_max, cfg.omega_side_max))
     if flag == FLAG_LEFT_FRONT_RIGHT:
         return 0.0, side_sign * cfg.omega_avoid

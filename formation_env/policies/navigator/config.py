@@ -94,12 +94,23 @@ class NavigatorConfig:
     Keep Command (N-s) [RECON duration]:
         keep_time: how long the last A-mode command is held after leaving A-mode [s].
 
-    Sonar / Leader Estimate [RECON, seed_facts 2.1, 2.3]:
+    Sonar / Leader Estimate [RECON, seed_facts 2.1, 2.3] (``shadow_margin``: a tracking sonar
+    reading shorter than the predicted leader reading by more than this [m] sees an obstacle):
         echo_depth: distance from the echo point on the leader's body to its centre [m]
             (a Pioneer's half length ~0.22 m). Eq. 3's s_i is the reading converted to a
             centre-to-centre range: s_i + (transducer position along the beam) + echo_depth.
         assign_half_width: a sonar belongs to the tracking set when |phi_i - gamma_hat| is below
-            this [rad] (half cone 15 deg + 10 deg margin).
+            this [rad]: half cone 15 deg + ~25 deg, the angular half size of a Pioneer at 0.6 m
+            (a 30 deg cone sees a 0.45 x 0.40 m body up to ~35-40 deg off its axis).
+        visibility_radius: effective body radius [m] of the visibility-interval bearing
+            (``sonar.visibility_bearing``): h = half cone + atan(radius / d).
+        clear_gate: a sonar next to the seen run constrains the bearing ("sees nothing there") only
+            when its centre range exceeds the prediction by more than this [m].
+        fix_with_stale: also make a fix on steps where no tracking sonar fired (from the latest,
+            possibly stale readings).
+        exclude_half_width: sonars within this of the predicted bearing [rad] may see the leader's
+            body (15 deg half cone + ~20 deg half the body's angular size at 0.6 m); they count as
+            obstacle detectors only when clearly shorter than the leader prediction.
         gate: a fired tracking sonar counts (w_i = 1) only when its centre range is within this of
             the predicted leader distance [m]; it grows by ``gate_growth`` [m/s] while the leader
             is not seen, up to ``gate_max`` [m].
@@ -107,11 +118,15 @@ class NavigatorConfig:
         heading_window: samples over which the leader heading/speed are differenced (m, 2.1).
         heading_min_travel: fraction of v0 * m * Ts the estimate must travel to update its heading.
         speed_gain: low-pass weight of a new leader heading / speed sample (0..1); the speed
-            sample is the windowed displacement projected on the estimated heading.
+            sample is the windowed displacement projected on the estimated heading (capped at v_max).
+        estimate_turn_rate: the estimated leader heading turns by at most this [rad/s] (the leader's
+            own avoidance turns at <= ``omega_avoid``; quantisation noise must not spin it).
 
     SMI law [RECON, seed_facts 2.2]:
         k_d: distance gain [1/s]; k_gamma: bearing gain [1/s].
         min_cos_gamma: |cos gamma| floor of the SMI's 1/cos(gamma) [-].
+        omega_follow_max: |omega| cap of the SMI command [rad/s]: in the Triangle F1 and F2 are only
+            ~6 cm apart and a Pioneer's corners sweep 0.30 m when it turns, so N-f turns gently.
 
     Obstacle detection and sub-modes [RECON, seed_facts 2.4]. Detection thresholds are on the raw
     sonar reading (transducer to echo) [m]; a sonar in the tracking set counts as an obstacle only
@@ -165,21 +180,28 @@ class NavigatorConfig:
     nr_timeout: float = 30.0
     eq9_literal: bool = True
     # Keep Command
-    keep_time: float = 1.5
+    keep_time: float = 1.0
     # sonar / leader estimate
     echo_depth: float = 0.22
-    assign_half_width: float = math.radians(25.0)
-    gate: float = 0.25
+    assign_half_width: float = math.radians(40.0)
+    exclude_half_width: float = math.radians(40.0)
+    visibility_radius: float = 0.24
+    fix_with_stale: bool = False
+    gate: float = 0.12
     gate_growth: float = 0.1
+    shadow_margin: float = 0.06
+    clear_gate: float = 0.35
     gate_max: float = 0.6
     estimate_gain: float = 0.3
     heading_window: int = 20
     heading_min_travel: float = 0.3
     speed_gain: float = 0.2
+    estimate_turn_rate: float = 0.3
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5
     min_cos_gamma: float = 0.3
+    omega_follow_max: float = 0.8
     # avoidance
     detect_front: float = 0.45
     detect_diagonal: float = 0.3
@@ -228,7 +250,7 @@ class NavigatorConfig:
             "nr_min_line_time",
             "keep_time",
             "echo_depth",
-            "gate_growth",
+            "gate_growth", "shadow_margin", "clear_gate",
             "heading_min_travel",
             "back_distance",
             "v_slow",

@@ -34,7 +34,10 @@ def fix_from_measurement(pose: np.ndarray, distance: float, bearing: float) -> n
 class LeaderEstimate:
     """Estimated leader state (x, y, theta, v) kept by one follower."""
 
-    def __init__(self, window: int, min_travel: float, speed_gain: float, v0: float, ts: float) -> None:
+    def __init__(self, window: int, min_travel: float, speed_gain: float, v0: float, ts: float,
+                 max_turn_rate: float = np.inf, v_cap: float = np.inf) -> None:
+        self.max_turn_rate = float(max_turn_rate)
+        self.v_cap = float(v_cap)
         self.window = int(window)
         self.min_travel = float(min_travel)
         self.speed_gain = float(speed_gain)
@@ -73,22 +76,28 @@ class LeaderEstimate:
         self._history.append(self.position.copy())
 
     def correct(self, fix: np.ndarray | None, gain: float) -> None:
-        """Blend an Eq. 3 fix (or nothing) into the position, then update heading and speed."""
+        """Blend an Eq. 3 fix (or nothing) into the position, then update heading and speed.
+
+        Heading and speed are only re-estimated once the window is full (a short history is
+        dominated by the first fixes' quantisation error); the heading then moves towards the
+        windowed displacement direction by at most ``max_turn_rate * Ts`` per sample.
+        """
         if fix is not None:
             self.position = self.position + gain * (np.asarray(fix, dtype=np.float64) - self.position)
         self._history.append(self.position.copy())
-        if len(self._history) < 2:
+        if len(self._history) <= self.window:
             return
-        old = self._history[0]
         span = len(self._history) - 1
-        disp = self.position - old
+        disp = self.position - self._history[0]
         dist = float(np.hypot(disp[0], disp[1]))
         if dist >= self.min_travel * self.v0 * span * self.ts:
             heading = float(np.arctan2(disp[1], disp[0]))
-            self.theta = float(wrap_angle(self.theta + self.speed_gain * wrap_angle(heading - self.theta)))
+            step = self.speed_gain * float(wrap_angle(heading - self.theta))
+            limit = self.max_turn_rate * self.ts
+            self.theta = float(wrap_angle(self.theta + float(np.clip(step, -limit, limit))))
         # speed along the estimated heading (the magnitude would be biased upwards by fix noise)
         along = float(disp[0] * np.cos(self.theta) + disp[1] * np.sin(self.theta))
-        sample = max(0.0, along) / (span * self.ts)
+        sample = min(max(0.0, along) / (span * self.ts), self.v_cap)
         self.speed += self.speed_gain * (sample - self.speed)
 
     def reassign(self, position: np.ndarray, theta: float, speed: float | None = None) -> None:

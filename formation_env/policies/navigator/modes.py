@@ -112,6 +112,7 @@ class FollowerNavigator:
         self.positions = np.asarray(packet.sonar_positions, dtype=np.float64).reshape(-1, 2)
         self.groups = avoidance.sonar_groups(self.angles)
         self.thresholds = avoidance.detection_thresholds(self.angles, cfg)
+        self.half_cone = 0.5 * float(packet.cone_width)
         self.along = self.positions[:, 0] * np.cos(self.angles) + self.positions[:, 1] * np.sin(self.angles)
         if packet.leader is None:
             raise ValueError(f"{packet.agent}: FollowerNavigator needs a packet with a leader")
@@ -127,7 +128,8 @@ class FollowerNavigator:
             gamma_ref=self.original[2],
             shape_code=self.original[3],
         )
-        self.est = LeaderEstimate(cfg.heading_window, cfg.heading_min_travel, cfg.speed_gain, cfg.v0, self.dt)
+        self.est = LeaderEstimate(cfg.heading_window, cfg.heading_min_travel, cfg.speed_gain, cfg.v0, self.dt,
+                                  max_turn_rate=cfg.estimate_turn_rate, v_cap=cfg.v_max)
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         # [S0 IV]: the robots start in formation; what they detect first is taken to be the leader.
         self.est.reset(
@@ -143,6 +145,7 @@ class FollowerNavigator:
         self._event = None
         self._reconstructed = False
         self._ranges = np.full(self.angles.size, float(packet.range_max))
+        self._detected = np.zeros(self.angles.size, dtype=bool)
         self._time = float(packet.time)
 
     # ---------------------------------------------------------------- helpers
@@ -152,9 +155,15 @@ class FollowerNavigator:
         g = float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2]))
         return d, g
 
-    def _tracking_mask(self) -> np.ndarray:
+    def _set_mask(self) -> np.ndarray:
         idx = np.arange(self.angles.size)
         return (idx >= self.state.n_l) & (idx <= self.state.n_u)
+
+    def _exclusion_mask(self, bearing: float) -> np.ndarray:
+        """Sonars that may see the leader's body: the tracking set plus those near its bearing."""
+        idx = np.arange(self.angles.size)
+        near = np.abs(wrap_angle(self.angles - bearing)) <= self.cfg.exclude_half_width
+        return ((idx >= self.state.n_l) & (idx <= self.state.n_u)) | near
 
     def _gate(self, t: float) -> float:
         cfg = self.cfg
@@ -252,15 +261,15 @@ class FollowerNavigator:
         previous_flag = st.flag
 
         # --- obstacle detection (tracking sonars excluded unless clearly short of the leader)
-        d_hat, _ = self._leader_geometry(pose)
+        d_hat, g_hat = self._leader_geometry(pose)
         leader_raw = d_hat - self.along - cfg.echo_depth
-        gate = self._gate(t)
-        tracking = self._tracking_mask()
-        detected = avoidance.detect_obstacles(ranges, self.thresholds, tracking, leader_raw, gate)
+        tracking = self._exclusion_mask(g_hat)
+        detected = avoidance.detect_obstacles(ranges, self.thresholds, tracking, leader_raw, cfg.shadow_margin)
         near = ranges < cfg.nr_clear_distance
-        near &= ~tracking | (ranges < leader_raw - gate)
+        near &= ~tracking | (ranges < leader_raw - cfg.shadow_margin)
         if near.any():
             tm.last_near = t
+        self._detected = detected
         flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
         if flag == FLAG_LEFT_FRONT_RIGHT:
             tm.lfr_since = t if tm.lfr_since is None else tm.lfr_since
@@ -298,7 +307,8 @@ class FollowerNavigator:
         if t < st.timers.wait_until:
             command = (0.0, 0.0)  # Wait
         else:
-            command = avoidance.avoidance_command(flag, self._ranges, self.groups, self.thresholds, cfg)
+            command = avoidance.avoidance_command(flag, self._ranges, self.groups, self.thresholds, cfg,
+                                                  self._detected)
         st.a_command = command
         return command
 
@@ -362,14 +372,27 @@ class FollowerNavigator:
         cfg = self.cfg
         st = self.state
         self.est.propagate()
-        d_pred, _ = self._leader_geometry(pose)
+        d_pred, g_pred = self._leader_geometry(pose)
+        gate = self._gate(t)
         centre = sonar.centre_ranges(ranges, self.angles, self.positions, cfg.echo_depth)
-        w = sonar.eq3_weights(centre, fired, st.n_l, st.n_u, d_pred, self._gate(t))
+        in_set = self._set_mask()
+        # Eq. 3 (literal): fired sonars of the set, gated around the prediction -- reported as d_eq3, gamma_eq3
+        w = sonar.eq3_weights(centre, fired, st.n_l, st.n_u, d_pred, gate)
         meas = sonar.measure_leader(centre, self.angles, w)
-        fix = None
         if meas is not None:
             st.d_eq3, st.gamma_eq3 = meas.distance, meas.bearing
-            fix = fix_from_measurement(pose, meas.distance, meas.bearing)
+        # Leader Estimate fix [RECON]: distance by Eq. 3, bearing from the visibility interval
+        fix = None
+        h = self.half_cone + math.atan2(cfg.visibility_radius, max(d_pred, 0.1))
+        vis = sonar.visibility_bearing(centre, self.angles, in_set, d_pred, gate, h, g_pred,
+                                       clear_gate=max(gate, cfg.clear_gate))
+        if vis is not None and (meas is not None or cfg.fix_with_stale):
+            bearing, run = vis
+            if meas is not None and np.any(w[run] > 0):
+                dist = float(np.dot(w[run], centre[run]) / np.sum(w[run]))
+            else:
+                dist = float(np.mean(centre[run]))
+            fix = fix_from_measurement(pose, dist, bearing)
             st.timers.last_fix = t
         self.est.correct(fix, cfg.estimate_gain)
         d, g = self._leader_geometry(pose)
@@ -396,6 +419,7 @@ class FollowerNavigator:
         )
         if flag == FLAG_FINAL:
             v = max(v, -cfg.v_slow)
+        omega = float(np.clip(omega, -cfg.omega_follow_max, cfg.omega_follow_max))
         st.flag = flag
         return v, omega
 

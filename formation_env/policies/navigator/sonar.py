@@ -165,3 +165,58 @@ def sonar_prediction(n_l_k1: int, n_u_k1: int, delta_theta: float, angles: np.nd
         n_l = 0
         n_u = min(count - 1, dn)
     return int(n_l), int(n_u)
+
+
+def visibility_bearing(
+    centre: np.ndarray,
+    angles: np.ndarray,
+    candidates: np.ndarray,
+    predicted_distance: float,
+    gate: float,
+    half_visibility: float,
+    predicted_bearing: float,
+    clear_gate: float | None = None,
+) -> tuple[float, np.ndarray] | None:
+    """Leader bearing from *which* sonars see it [RECON; part of the Leader Estimate].
+
+    A robot at distance d is seen by sonar i when |gamma - phi_i| <= h, with h = half cone +
+    the body's angular half size (``half_visibility``). With the contiguous run i_a..i_b of candidate
+    sonars whose centre range agrees with the prediction (within ``gate``), and the neighbours
+    just outside the run that see *nothing* at that range, the bearing lies in
+    [max(phi_{i_a} - h, phi_{i_b+1} + h), min(phi_{i_b} + h, phi_{i_a-1} - h)]; the midpoint is
+    returned. This removes the dead zone of the plain weighted mean of Eq. 3 (which reports
+    phi_i for every bearing while only sonar i sees the leader).
+
+    Args:
+        centre: (S,) latest centre-to-centre ranges [m] (stale readings allowed).
+        angles: (S,) mounting angles [rad], decreasing with the index.
+        candidates: (S,) bool, the tracking set.
+        predicted_distance, gate: leader distance prediction and tolerance [m].
+        half_visibility: h [rad].
+        predicted_bearing: used to pick the run when several are seen [rad].
+        clear_gate: a neighbour "sees nothing" only when its centre range exceeds the prediction by
+            more than this [m] (default ``gate``); readings in between are a partial view: no constraint.
+
+    Returns:
+        (bearing [rad], (S,) bool mask of the run) or ``None`` if no candidate sees the leader.
+    """
+    angles = _check_angles(angles)
+    centre = np.asarray(centre, dtype=np.float64)
+    count = angles.size
+    seen = np.asarray(candidates, dtype=bool) & (np.abs(centre - predicted_distance) <= gate)
+    if not seen.any():
+        return None
+    idx = np.flatnonzero(seen)
+    runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+    best = min(runs, key=lambda r: float(np.min(np.abs(angles[r] - predicted_bearing))))
+    i_a, i_b = int(best[0]), int(best[-1])
+    lower = angles[i_a] - half_visibility
+    upper = angles[i_b] + half_visibility
+    clear = centre > predicted_distance + (gate if clear_gate is None else clear_gate)
+    if i_b + 1 < count and clear[i_b + 1]:
+        lower = max(lower, angles[i_b + 1] + half_visibility)
+    if i_a - 1 >= 0 and clear[i_a - 1]:
+        upper = min(upper, angles[i_a - 1] - half_visibility)
+    run = np.zeros(count, dtype=bool)
+    run[i_a:i_b + 1] = True
+    return 0.5 * (lower + upper), run

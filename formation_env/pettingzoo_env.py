@@ -118,9 +118,11 @@ class FormationParallelEnv(ParallelEnv):
         return self._act_space
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Start an episode. ``seed`` re-seeds the env's generator; ``options`` is accepted and
+        ignored (no reset options are defined; PettingZoo's API test passes arbitrary ones)."""
         seed = validate_seed(seed)
-        if options:
-            raise ValueError(f"reset options are not supported, got keys {sorted(options)}")
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"reset options must be a dict or None, got {type(options).__name__}")
         if seed is not None:
             self._rng = np.random.default_rng(seed)
             self.np_random_seed = seed

@@ -1,0 +1,330 @@
+"""Evaluate saved SB3 models and scripted controllers on the same held-out seeds and scenario.
+
+Every method runs one :class:`formation_env.pettingzoo_env.FormationParallelEnv` episode per seed. The seed
+fixes the world (sensor noise, start jitter, ...) exactly as in ``formation_env.run_episode``;
+scripted agents get their generators from the same ``[seed, 1]`` stream, so a scripted row here
+is identical to ``run_episode(scenario, policy, seed=seed)``. Learning agents act with
+``model.predict(obs, deterministic=True)``; the other agents run the config's scripted policies.
+
+Reported per episode (and as mean +- std over seeds): ``MDE`` = mean over robot pairs of the RMS
+distance error (Recker Eq. 26, RMS form) [mm], ``MAX`` = largest |Delta l| over pairs and time
+[mm], collision events, success (:func:`formation_env.wrappers.episode_success`: no collision and,
+with a goal, the leader reached it) and the mean return of the learning agents' roles.
+
+Usage::
+
+    python baselines/evaluate.py --config baselines/configs/lissajous_ppo.yaml \\
+        --model runs/lissajous_ppo/seed_0/final_model.zip --scripted cartesian l-psi \\
+        --seeds 100 101 102 --out docs/results/rl --name lissajous \\
+        --curves runs/lissajous_ppo/seed_0/eval_curve.csv
+
+Outputs in ``--out``: ``<name>_episodes.csv``, ``<name>_table.csv``, ``<name>_table.md`` and,
+with ``--curves``, ``<name>_curves.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import formation_env  # noqa: E402
+from formation_env.config import load_scenario  # noqa: E402
+from formation_env.errors import ConfigError  # noqa: E402
+from formation_env.formation import agent_names  # noqa: E402
+from formation_env.observations import build_observations  # noqa: E402
+from formation_env.wrappers import (  # noqa: E402
+    _build_policy,
+    episode_success,
+    resolve_learning_agents,
+    scripted_policy_names,
+)
+
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+from train import eval_scenario, load_config  # noqa: E402
+
+TABLE_COLUMNS = ("method", "episodes", "mde_mm", "mde_mm_std", "max_mm", "max_mm_std", "collisions", "success",
+                 "return")
+
+
+# --------------------------------------------------------------------------------------------
+# episodes
+# --------------------------------------------------------------------------------------------
+def run_model_episode(model: Any, scenario: Any, seed: int, learning_agents: str | Sequence[str] = "followers",
+                      policies: Any = None, leader_policy: Any = None,
+                      policy_params: Mapping[str, Any] | None = None, deterministic: bool = True,
+                      **overrides: Any) -> dict[str, Any]:
+    """One episode: ``model`` drives the learning agents (shared policy), scripted policies the rest.
+
+    ``model`` needs ``predict(obs (K, D), deterministic) -> (actions (K, 2), state)`` (any SB3
+    model); with no learning agents (``learning_agents=[]``) it is not called and the episode equals
+    ``formation_env.run_episode`` with the same policies and seed.
+
+    Returns the episode summary (``mde`` [m], ``max`` [m], ``collisions``, ...) with per-agent
+    ``returns``, ``seed`` and ``scenario``.
+    """
+    from formation_env.pettingzoo_env import FormationParallelEnv
+
+    cfg = load_scenario(scenario, **overrides)
+    env = FormationParallelEnv(cfg)
+    agents = list(env.possible_agents)
+    learners = [] if not learning_agents else resolve_learning_agents(agents, learning_agents)
+    scripted = [a for a in agents if a not in learners]
+    specs = scripted_policy_names(cfg, agents, scripted, policies, leader_policy)
+    params = dict(policy_params or {})
+    controllers = {a: _build_policy(s, a, params) for a, s in specs.items()}
+    obs, infos = env.reset(seed=seed)
+    seeds = np.random.default_rng([seed, 1]).integers(2**63, size=len(agents))  # as run_episode
+    for k, a in enumerate(agents):
+        if a in controllers:
+            controllers[a].reset(infos[a]["packet"], np.random.default_rng(int(seeds[k])))
+    while env.agents:
+        actions = {a: controllers[a].act(infos[a]["packet"]) for a in scripted}
+        if learners:
+            batch = np.stack([obs[a] for a in learners])
+            act, _ = model.predict(batch, deterministic=deterministic)
+            actions.update({a: np.asarray(act[k], dtype=np.float32) for k, a in enumerate(learners)})
+        obs, _, _, _, infos = env.step(actions)
+        if env.agents:
+            changed = False
+            for a in scripted:
+                change = controllers[a].formation_request()
+                if change is not None:
+                    env.set_formation(change)
+                    changed = True
+            if changed:
+                infos = {a: {**infos[a], "packet": p} for a, p in env.packets().items()}
+                full = build_observations(env.params, env.world, env.layout)[0]
+                obs = {a: full[i] for i, a in enumerate(agents)}
+    summary = dict(infos[agents[0]]["metrics"])
+    summary.pop("return", None)
+    summary.pop("return_metric", None)
+    summary["returns"] = {a: float(infos[a]["metrics"]["return"]) for a in agents}
+    summary["seed"] = seed
+    summary["scenario"] = cfg.name
+    env.close()
+    return summary
+
+
+def episode_row(method: str, summary: Mapping[str, Any], roles: Sequence[str], has_goal: bool) -> dict[str, Any]:
+    """One table row (mm units) from an episode summary; ``roles`` = agents whose returns are averaged."""
+    rets = [summary["returns"][a] for a in roles]
+    return {
+        "method": method, "seed": int(summary["seed"]),
+        "mde_mm": 1000.0 * float(summary["mde"]), "max_mm": 1000.0 * float(summary["max"]),
+        "collisions": int(summary["collisions"]), "success": bool(episode_success(summary, has_goal)),
+        "return": float(np.mean(rets)) if rets else float("nan"), "steps": int(summary["steps"]),
+    }
+
+
+def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Per method: number of episodes, mean and std of MDE/MAX [mm], mean collisions, success rate, return."""
+    out = []
+    for method in dict.fromkeys(r["method"] for r in rows):
+        sel = [r for r in rows if r["method"] == method]
+
+        def col(key: str, sel: list = sel) -> np.ndarray:
+            return np.array([float(r[key]) for r in sel])
+
+        out.append({
+            "method": method, "episodes": len(sel),
+            "mde_mm": float(col("mde_mm").mean()), "mde_mm_std": float(col("mde_mm").std()),
+            "max_mm": float(col("max_mm").mean()), "max_mm_std": float(col("max_mm").std()),
+            "collisions": float(col("collisions").mean()), "success": float(col("success").mean()),
+            "return": float(col("return").mean()),
+        })
+    return out
+
+
+def markdown_table(summary: Sequence[Mapping[str, Any]]) -> str:
+    """The summary as a Markdown table (MDE = RMS distance error, mean over pairs)."""
+    lines = ["| method | episodes | MDE RMS [mm] | MAX [mm] | collisions / episode | success | return |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in summary:
+        lines.append(
+            f"| {r['method']} | {r['episodes']} | {r['mde_mm']:.1f} ± {r['mde_mm_std']:.1f} | "
+            f"{r['max_mm']:.1f} ± {r['max_mm_std']:.1f} | {r['collisions']:.2f} | {100 * r['success']:.0f}% | "
+            f"{r['return']:.4f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def read_csv(path: str | Path) -> list[dict[str, str]]:
+    with Path(path).open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+# --------------------------------------------------------------------------------------------
+# curves
+# --------------------------------------------------------------------------------------------
+def plot_curves(curves: Sequence[tuple[str, str | Path]], out_png: str | Path,
+                baselines: Sequence[Mapping[str, Any]] = (), title: str = "") -> Path:
+    """Learning curves (held-out MDE and MAX [mm] vs environment steps) with scripted baselines as lines.
+
+    ``curves``: (label, path of a run's ``eval_curve.csv``); ``baselines``: summary rows to draw flat.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), dpi=90)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (label, path) in enumerate(curves):
+        rows = read_csv(path)
+        x = np.array([float(r["timesteps"]) for r in rows])
+        for ax, key in zip(axes, ("mde_mm", "max_mm")):
+            ax.plot(x, [float(r[key]) for r in rows], "o-", color=colours[k % len(colours)], label=label, ms=3)
+    for k, b in enumerate(baselines):
+        for ax, key in zip(axes, ("mde_mm", "max_mm")):
+            ax.axhline(float(b[key]), ls="--", lw=1, color=colours[(k + len(curves)) % len(colours)],
+                       label=f"{b['method']}")
+    for ax, name in zip(axes, ("MDE (RMS, mean over pairs) [mm]", "MAX [mm]")):
+        ax.set_xlabel("environment steps (agent transitions)")
+        ax.set_ylabel(name)
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png)
+    plt.close(fig)
+    return out_png
+
+
+# --------------------------------------------------------------------------------------------
+# driver
+# --------------------------------------------------------------------------------------------
+def load_model(path: str | Path, algo: str) -> Any:
+    """Load a saved SB3 model (``ppo`` or ``sac``) on the CPU."""
+    from stable_baselines3 import PPO, SAC
+
+    cls = {"ppo": PPO, "sac": SAC}.get(algo)
+    if cls is None:
+        raise ConfigError(f"algo must be 'ppo' or 'sac', got {algo!r}")
+    return cls.load(str(path), device="cpu")
+
+
+def evaluate(cfg: Mapping[str, Any], models: Sequence[tuple[str, str | Path]], scripted: Sequence[str],
+             seeds: Sequence[int], extra_overrides: Mapping[str, Any] | None = None,
+             scripted_leader: str | None = None, log: bool = True) -> list[dict[str, Any]]:
+    """Episode rows for every (method, seed).
+
+    Args:
+        cfg: a training config (:func:`train.load_config`): its evaluation scenario, learning
+            agents and scripted policies are used.
+        models: (label, path) of saved models.
+        scripted: registered policy names that replace the model in the learning agents' roles.
+        seeds: held-out seeds (the same for every method).
+        extra_overrides: more scenario overrides (e.g. ``max_cycles`` for a quick run).
+        scripted_leader: leader policy for the scripted rows (default: the config's).
+    """
+    scenario, overrides = eval_scenario(cfg)
+    overrides = {**overrides, **dict(extra_overrides or {})}
+    scen_cfg = load_scenario(scenario, **overrides)
+    has_goal = scen_cfg.task.goal is not None
+    agents = agent_names(scen_cfg.n_robots)
+    roles = resolve_learning_agents(agents, cfg["learning_agents"])
+    common = {"policies": cfg.get("policies"), "leader_policy": cfg.get("leader_policy"),
+              "policy_params": cfg.get("policy_params")}
+    rows = []
+    for label, path in models:
+        model = load_model(path, cfg["algo"])
+        for seed in seeds:
+            t0 = time.perf_counter()
+            summary = run_model_episode(model, scenario, seed, roles, **common, **overrides)
+            rows.append(episode_row(label, summary, roles, has_goal))
+            if log:
+                print(f"  {label:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, MAX {rows[-1]['max_mm']:.1f} mm "
+                      f"({time.perf_counter() - t0:.1f} s)", flush=True)
+    for name in scripted:
+        pol = dict(common)
+        mapping = dict(pol["policies"]) if isinstance(pol["policies"], Mapping) else {}
+        mapping.update({a: name for a in roles})
+        pol["policies"] = mapping
+        if scripted_leader is not None:
+            pol["leader_policy"] = scripted_leader
+        for seed in seeds:
+            t0 = time.perf_counter()
+            summary = run_model_episode(None, scenario, seed, [], **pol, **overrides)
+            rows.append(episode_row(name, summary, roles, has_goal))
+            if log:
+                print(f"  {name:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, MAX {rows[-1]['max_mm']:.1f} mm "
+                      f"({time.perf_counter() - t0:.1f} s)", flush=True)
+    return rows
+
+
+def parse_seeds(values: Sequence[str]) -> list[int]:
+    """Seeds from ``100 101`` or ``100-109``."""
+    out: list[int] = []
+    for v in values:
+        if "-" in v:
+            lo, hi = (int(x) for x in v.split("-"))
+            out += list(range(lo, hi + 1))
+        else:
+            out.append(int(v))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", required=True, help="training config YAML (scenario, agents, observation)")
+    ap.add_argument("--model", action="append", default=[], metavar="[LABEL=]PATH", help="saved model (repeatable)")
+    ap.add_argument("--scripted", nargs="*", default=[], help="scripted follower policies to compare")
+    ap.add_argument("--scripted-leader", default=None, help="leader policy of the scripted rows (default: config)")
+    ap.add_argument("--seeds", nargs="+", default=["100-104"], help="held-out seeds, e.g. 100-104 or 100 101")
+    ap.add_argument("--max-cycles", type=int, default=None, help="override the episode length (quick runs)")
+    ap.add_argument("--out", default="outputs/rl_eval", help="output folder")
+    ap.add_argument("--name", default="eval", help="file name stem")
+    ap.add_argument("--curves", action="append", default=[], metavar="[LABEL=]CSV",
+                    help="eval_curve.csv of a run, plotted against steps (repeatable)")
+    ap.add_argument("--title", default="", help="plot title")
+    args = ap.parse_args(argv)
+
+    cfg = load_config(args.config)
+    models = [tuple(m.split("=", 1)) if "=" in m else (f"{cfg['algo'].upper()} {Path(m).parent.name}", m)
+              for m in args.model]
+    extra = {"max_cycles": args.max_cycles} if args.max_cycles else {}
+    seeds = parse_seeds(args.seeds)
+    print(f"evaluating {len(models)} model(s) and {len(args.scripted)} scripted policies on seeds {seeds}")
+    rows = evaluate(cfg, models, args.scripted, seeds, extra, args.scripted_leader)
+    summary = summarise(rows)
+    out = Path(args.out)
+    write_csv(out / f"{args.name}_episodes.csv", rows)
+    write_csv(out / f"{args.name}_table.csv", [{k: r[k] for k in TABLE_COLUMNS} for r in summary])
+    table = markdown_table(summary)
+    (out / f"{args.name}_table.md").write_text(table)
+    print(table)
+    if args.curves:
+        curves = [tuple(c.split("=", 1)) if "=" in c else (Path(c).parent.name, c) for c in args.curves]
+        scripted_rows = [r for r in summary if r["method"] in args.scripted]
+        png = plot_curves(curves, out / f"{args.name}_curves.png", scripted_rows, args.title)
+        print(f"curves: {png}")
+    return 0 if all(math.isfinite(r["mde_mm"]) for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,365 @@
+"""Train a Stable-Baselines3 agent (PPO by default, SAC optional) on formation_env from a YAML config.
+
+Usage::
+
+    nice -n 10 python baselines/train.py baselines/configs/lissajous_ppo.yaml [--seed 0]
+        [--total-steps N] [--out runs] [--no-progress] [--set key=value ...]
+
+Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
+
+==================  ==========================================================================
+``name``            run name; outputs go to ``<out>/<name>/seed_<seed>/``
+``algo``            ``ppo`` or ``sac``
+``view``            ``native`` (:class:`FormationVecEnv`, shared policy over B batched worlds),
+                    ``supersuit`` (SuperSuit route, every agent learns) or ``follower``
+                    (DummyVecEnv of the single-follower Gymnasium env)
+``scenario``        packaged scenario name or YAML path
+``learning_agents`` ``followers``, ``all``, or a list of agent ids
+``policies``        scripted non-learning followers (name, or mapping agent -> name)
+``leader_policy``   scripted leader (when it does not learn); default: the scenario's
+``policy_params``   keyword arguments per agent or policy name
+``observation``     scenario ``observation`` options (training **and** evaluation)
+``reward``          scenario ``reward`` weights (training and evaluation returns)
+``overrides``       other scenario overrides for training and evaluation
+``train_variants``  list of extra override mappings; one batched env of ``num_worlds`` worlds per
+                    variant, concatenated (e.g. a shorter, faster training version of the task)
+``num_worlds``      B worlds per variant (``native``), copies (``supersuit``), envs (``follower``)
+``seed``            seeds SB3 (torch, action sampling) and the training envs
+``total_steps``     environment steps = agent transitions (SB3's ``total_timesteps``)
+``torch_threads``   torch intra-op threads (1 keeps runs reproducible and leaves a core free)
+``normalize_reward`` wrap in ``VecNormalize(norm_obs=False, norm_reward=True)`` (returns in logs
+                    and evaluations stay raw)
+``algo_kwargs``     keyword arguments of the SB3 algorithm (``policy_kwargs`` included)
+``eval``            ``every_steps``, ``seeds`` (held out), ``overrides`` (evaluation-only scenario
+                    overrides, e.g. the real task when training on a variant)
+``checkpoint_every`` steps between checkpoints (0: none)
+``wall_budget_s``   stop training (and save) after this many seconds (0: no limit)
+==================  ==========================================================================
+
+Outputs: ``config.yaml`` (resolved), ``tb/`` (TensorBoard), ``checkpoints/``, ``eval_curve.csv``
+(held-out MDE/MAX [mm] vs steps), ``best_model.zip`` (lowest held-out MDE), ``final_model.zip``,
+``summary.json`` (wall time, throughput, final evaluation). Same config and seed => same result
+(on the same machine and library versions; torch runs single-threaded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import json
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from formation_env.errors import ConfigError  # noqa: E402
+
+DEFAULTS: dict[str, Any] = {
+    "name": "run",
+    "algo": "ppo",
+    "view": "native",
+    "scenario": "recker2020_lissajous6",
+    "learning_agents": "followers",
+    "policies": None,
+    "leader_policy": None,
+    "policy_params": {},
+    "observation": {},
+    "reward": {},
+    "overrides": {},
+    "train_variants": [{}],
+    "num_worlds": 8,
+    "seed": 0,
+    "total_steps": 100_000,
+    "torch_threads": 1,
+    "normalize_reward": True,
+    "check_nan": False,
+    "algo_kwargs": {},
+    "eval": {"every_steps": 0, "seeds": [1000], "overrides": {}},
+    "checkpoint_every": 0,
+    "wall_budget_s": 0,
+}
+VIEWS = ("native", "supersuit", "follower")
+ALGOS = ("ppo", "sac")
+
+
+# --------------------------------------------------------------------------------------------
+# config
+# --------------------------------------------------------------------------------------------
+def _merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(dict(base))
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[str, Any]:
+    """Read and validate a training config (a YAML path or a mapping) merged over :data:`DEFAULTS`."""
+    if isinstance(source, Mapping):
+        data = dict(source)
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ConfigError(f"training config {str(path)!r} does not exist")
+        data = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"training config {str(path)!r} must hold a mapping, got {type(data).__name__}")
+    data = _merge(data, changes)
+    unknown = sorted(set(data) - set(DEFAULTS))
+    if unknown:
+        raise ConfigError(f"unknown training config key(s) {unknown}; valid keys: {sorted(DEFAULTS)}")
+    cfg = _merge(DEFAULTS, data)
+    if cfg["algo"] not in ALGOS:
+        raise ConfigError(f"config.algo must be one of {list(ALGOS)}, got {cfg['algo']!r}")
+    if cfg["view"] not in VIEWS:
+        raise ConfigError(f"config.view must be one of {list(VIEWS)}, got {cfg['view']!r}")
+    for key in ("num_worlds", "total_steps", "torch_threads"):
+        v = cfg[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"config.{key} must be an integer >= 1, got {v!r}")
+    for key in ("seed", "checkpoint_every"):
+        v = cfg[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ConfigError(f"config.{key} must be an integer >= 0, got {v!r}")
+    if not isinstance(cfg["train_variants"], list) or not cfg["train_variants"] or not all(
+            isinstance(v, Mapping) for v in cfg["train_variants"]):
+        raise ConfigError(f"config.train_variants must be a non-empty list of mappings, got {cfg['train_variants']!r}")
+    ev = cfg["eval"]
+    bad = sorted(set(ev) - {"every_steps", "seeds", "overrides"})
+    if bad:
+        raise ConfigError(f"unknown config.eval key(s) {bad}; valid: ['every_steps', 'overrides', 'seeds']")
+    if not isinstance(ev["seeds"], list) or not all(isinstance(s, int) and s >= 0 for s in ev["seeds"]):
+        raise ConfigError(f"config.eval.seeds must be a list of integers >= 0, got {ev['seeds']!r}")
+    if cfg["view"] == "supersuit" and cfg["learning_agents"] != "all":
+        raise ConfigError("config.view 'supersuit' trains every agent: set learning_agents: all")
+    if cfg["view"] == "follower" and not (isinstance(cfg["learning_agents"], str)
+                                          and cfg["learning_agents"] not in ("followers", "all")):
+        raise ConfigError("config.view 'follower' trains one agent: set learning_agents to one agent id")
+    return cfg
+
+
+def train_overrides(cfg: Mapping[str, Any], variant: Mapping[str, Any]) -> dict[str, Any]:
+    """Scenario overrides of one training variant."""
+    ov = _merge(cfg["overrides"], {"observation": cfg["observation"], "reward": cfg["reward"]})
+    return _merge(ov, variant)
+
+
+def eval_scenario(cfg: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
+    """(scenario, overrides) of the held-out evaluation (the real task plus the observation options)."""
+    ov = _merge(cfg["overrides"], {"observation": cfg["observation"], "reward": cfg["reward"]})
+    return cfg["scenario"], _merge(ov, cfg["eval"].get("overrides") or {})
+
+
+# --------------------------------------------------------------------------------------------
+# envs and model
+# --------------------------------------------------------------------------------------------
+def build_train_env(cfg: Mapping[str, Any], seed: int) -> Any:
+    """The SB3 VecEnv of the configured view (seeded for the first reset)."""
+    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
+
+    from formation_env import wrappers
+
+    view = cfg["view"]
+    if view == "native":
+        parts = [
+            wrappers.FormationVecEnv(
+                cfg["scenario"], num_worlds=cfg["num_worlds"], learning_agents=cfg["learning_agents"],
+                policies=cfg["policies"], leader_policy=cfg["leader_policy"], policy_params=cfg["policy_params"],
+                **train_overrides(cfg, variant))
+            for variant in cfg["train_variants"]
+        ]
+        env = parts[0] if len(parts) == 1 else wrappers.ConcatVecEnv(parts)
+    elif view == "supersuit":
+        if len(cfg["train_variants"]) != 1:
+            raise ConfigError("config.view 'supersuit' takes one train variant")
+        env = VecMonitor(wrappers.supersuit_vec_env(cfg["scenario"], cfg["num_worlds"],
+                                                    **train_overrides(cfg, cfg["train_variants"][0])))
+    else:
+        if len(cfg["train_variants"]) != 1:
+            raise ConfigError("config.view 'follower' takes one train variant")
+        env = wrappers.make_follower_vec_env(
+            cfg["num_worlds"], seed=seed, scenario=cfg["scenario"], agent=cfg["learning_agents"],
+            policies=cfg["policies"], leader_policy=cfg["leader_policy"], policy_params=cfg["policy_params"],
+            **train_overrides(cfg, cfg["train_variants"][0]))
+    env.seed(seed)
+    if cfg["check_nan"]:
+        env = VecCheckNan(env, raise_exception=True)
+    if cfg["normalize_reward"]:
+        gamma = cfg["algo_kwargs"].get("gamma", 0.99)
+        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=gamma)
+    return env
+
+
+def build_model(cfg: Mapping[str, Any], env: Any, seed: int, log_dir: str | None) -> Any:
+    from stable_baselines3 import PPO, SAC
+
+    cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
+    kwargs = copy.deepcopy(dict(cfg["algo_kwargs"]))
+    return cls("MlpPolicy", env, seed=seed, device="cpu", tensorboard_log=log_dir, verbose=0, **kwargs)
+
+
+def _eval_callback_class() -> type:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class FormationEvalCallback(BaseCallback):
+        """Every ``every_steps`` steps (and at the end): held-out MDE/MAX on the evaluation scenario.
+
+        Logs ``eval/mde_mm``, ``eval/max_mm``, ``eval/collisions``, ``eval/success`` and
+        ``eval/return`` to TensorBoard, appends them to ``eval_curve.csv`` and keeps the model
+        with the lowest MDE as ``best_model.zip``. Also stops training at the wall-clock budget.
+        """
+
+        def __init__(self, cfg: Mapping[str, Any], out: Path, every: int, budget_s: float) -> None:
+            super().__init__()
+            self.cfg, self.out, self.every, self.budget_s = cfg, out, every, budget_s
+            self.next_eval = every if every > 0 else None
+            self.best = float("inf")
+            self.t0 = time.perf_counter()
+            self.eval_time = 0.0
+            self.history: list[dict[str, Any]] = []
+            self.stopped_by_budget = False
+
+        def evaluate(self) -> dict[str, Any]:
+            from evaluate import episode_row, run_model_episode, summarise
+
+            from formation_env.config import load_scenario
+            from formation_env.formation import agent_names
+            from formation_env.wrappers import resolve_learning_agents
+
+            t = time.perf_counter()
+            scenario, ov = eval_scenario(self.cfg)
+            sc = load_scenario(scenario, **ov)
+            roles = resolve_learning_agents(agent_names(sc.n_robots), self.cfg["learning_agents"])
+            rows = []
+            for seed in self.cfg["eval"]["seeds"]:
+                summary = run_model_episode(self.model, scenario, seed, roles, self.cfg["policies"],
+                                            self.cfg["leader_policy"], self.cfg["policy_params"], True, **ov)
+                rows.append(episode_row("model", summary, roles, sc.task.goal is not None))
+            s = summarise(rows)[0]
+            self.eval_time += time.perf_counter() - t
+            rec = {"timesteps": int(self.num_timesteps), "wall_s": round(time.perf_counter() - self.t0, 2),
+                   **{k: s[k] for k in ("mde_mm", "max_mm", "collisions", "success", "return")}}
+            self.history.append(rec)
+            for k in ("mde_mm", "max_mm", "collisions", "success", "return"):
+                self.logger.record(f"eval/{k}", rec[k])
+            self.logger.dump(self.num_timesteps)
+            path = self.out / "eval_curve.csv"
+            with path.open("a", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(rec))
+                if fh.tell() == 0:
+                    w.writeheader()
+                w.writerow(rec)
+            if rec["mde_mm"] < self.best:
+                self.best = rec["mde_mm"]
+                self.model.save(self.out / "best_model.zip")
+            return rec
+
+        def _on_step(self) -> bool:
+            if self.next_eval is not None and self.num_timesteps >= self.next_eval:
+                self.evaluate()
+                while self.next_eval <= self.num_timesteps:
+                    self.next_eval += self.every
+            if self.budget_s and time.perf_counter() - self.t0 > self.budget_s:
+                self.stopped_by_budget = True
+                return False
+            return True
+
+    return FormationEvalCallback
+
+
+# --------------------------------------------------------------------------------------------
+# train
+# --------------------------------------------------------------------------------------------
+def train(cfg: Mapping[str, Any], out_root: str | Path = "runs", progress_bar: bool = True,
+          final_eval: bool = True) -> dict[str, Any]:
+    """Train one model; returns the summary (also written to ``summary.json``)."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    torch.set_num_threads(int(cfg["torch_threads"]))
+    seed = int(cfg["seed"])
+    out = Path(out_root) / cfg["name"] / f"seed_{seed}"
+    out.mkdir(parents=True, exist_ok=True)
+    curve = out / "eval_curve.csv"
+    if curve.exists():
+        curve.unlink()
+    (out / "config.yaml").write_text(yaml.safe_dump(json.loads(json.dumps(cfg)), sort_keys=False))
+    env = build_train_env(cfg, seed)
+    model = build_model(cfg, env, seed, str(out / "tb"))
+    callbacks = []
+    if cfg["checkpoint_every"]:
+        callbacks.append(CheckpointCallback(max(cfg["checkpoint_every"] // env.num_envs, 1),
+                                            str(out / "checkpoints"), name_prefix="model"))
+    every = int(cfg["eval"]["every_steps"])
+    evaluator = _eval_callback_class()(cfg, out, every, float(cfg["wall_budget_s"]))
+    callbacks.append(evaluator)
+    t0 = time.perf_counter()
+    model.learn(int(cfg["total_steps"]), callback=CallbackList(callbacks), progress_bar=progress_bar,
+                tb_log_name="run")
+    learn_s = time.perf_counter() - t0
+    model.save(out / "final_model.zip")
+    final = evaluator.evaluate() if final_eval and cfg["eval"]["seeds"] else None
+    if final is not None and not (out / "best_model.zip").exists():
+        model.save(out / "best_model.zip")
+    summary = {
+        "name": cfg["name"], "seed": seed, "algo": cfg["algo"], "view": cfg["view"],
+        "num_envs": int(env.num_envs), "timesteps": int(model.num_timesteps),
+        "learn_wall_s": round(learn_s, 1), "eval_wall_s": round(evaluator.eval_time, 1),
+        "steps_per_s": round(model.num_timesteps / max(learn_s - evaluator.eval_time, 1e-9), 1),
+        "stopped_by_budget": evaluator.stopped_by_budget, "final_eval": final,
+        "best_mde_mm": evaluator.best if evaluator.history else None,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    env.close()
+    return summary
+
+
+def _parse_set(items: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        key, value = item.split("=", 1)
+        node = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = yaml.safe_load(value)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Train an SB3 agent on formation_env from a YAML config.")
+    ap.add_argument("config", help="training config YAML")
+    ap.add_argument("--seed", type=int, default=None, help="override config.seed")
+    ap.add_argument("--total-steps", type=int, default=None, help="override config.total_steps")
+    ap.add_argument("--out", default="runs", help="output root (default runs/)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="override config values, dotted keys (e.g. algo_kwargs.learning_rate=1e-4)")
+    args = ap.parse_args(argv)
+    changes = _parse_set(args.set)
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.total_steps is not None:
+        changes["total_steps"] = args.total_steps
+    cfg = load_config(args.config, **changes)
+    summary = train(cfg, args.out, progress_bar=not args.no_progress)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,104 @@
+"""Recker et al. (2020) findings, reproduced in the full env (run_episode on the packaged scenarios).
+
+Paper facts asserted (CIRPe 2020, Fig. 5-7, Sec. 4):
+* with good pose estimates both laws keep all six robots in formation on the Lissajous; the
+  paper's Fig. 5 MAX entries are all below 100 mm (its colour scale tops at 100 mm, peak 90.5 mm),
+  so we require MAX < 100 mm with ground-truth poses;
+* Cartesian control has the smaller mean MDE (paper: about half of l-psi's);
+* target states from the desired leader trajectory (II) are not worse than from the leader's
+  estimated pose (I); removing the input filter (III) makes Cartesian control worse;
+* odometry-only estimates drift, the drift grows with distance and exceeds the EKF's.
+
+The default tier runs a 30 s slice (fast); full-period runs (4189 steps each) are ``slow``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import formation_env
+
+SCEN = "recker2020_lissajous6"
+
+
+def _run(law: str, params: dict | None = None, seed: int = 0, **overrides):
+    return formation_env.run_episode(SCEN, law, seed=seed, policy_params={law: params or {}}, **overrides)
+
+
+def _offdiag_mean(m) -> float:
+    m = np.asarray(m)
+    return float(m[~np.eye(m.shape[0], dtype=bool)].mean())
+
+
+def _pooled_rms(result) -> float:
+    pe = result.log.pair_error
+    iu = np.triu_indices(pe.shape[1], 1)
+    return float(np.sqrt(np.mean(pe[:, iu[0], iu[1]] ** 2)))
+
+
+@pytest.mark.parametrize("law", ["l-psi", "cartesian"])
+def test_short_lissajous_slice_in_formation(law):
+    r = _run(law, pose_source="ground_truth", max_cycles=600)
+    m = r.metrics
+    assert m["robot_collisions"] == 0
+    assert m["max"] < 0.1
+    assert np.all(np.isfinite(r.log.pair_error))
+    assert r.log.status[-1]["follower_0"]["mode"] == "track"
+
+
+def test_short_slice_exact_feedforward_beats_l_psi():
+    """Fast qualitative check: Cartesian (closed-form feed-forward) has a lower MDE than l-psi."""
+    lp = _run("l-psi", pose_source="ground_truth", max_cycles=600).metrics
+    ca = _run("cartesian", pose_source="ground_truth", max_cycles=600).metrics
+    assert ca["mde"] < lp["mde"]
+
+
+@pytest.mark.slow
+def test_full_lissajous_ground_truth_fig5_fig6():
+    lp = _run("l-psi", pose_source="ground_truth").metrics
+    ca = _run("cartesian", pose_source="ground_truth").metrics
+    for m in (lp, ca):
+        assert m["robot_collisions"] == 0
+        assert np.max(m["max_matrix"]) < 0.1  # Fig. 5 scale
+    # paper: Cartesian mean MDE about half of l-psi's; we require "smaller" and at most 0.85x
+    assert _offdiag_mean(ca["mde_matrix"]) < 0.85 * _offdiag_mean(lp["mde_matrix"])
+
+
+@pytest.mark.slow
+def test_fig7_reference_and_input_filter_under_ekf():
+    """Same seed (same sensor noise draws) for the three cases of Fig. 7."""
+    rms = {}
+    for case, params in {"I": {"source": "actual"}, "II": {"source": "reference"},
+                         "III": {"source": "actual", "filter_window": 1}}.items():
+        rms[case] = _pooled_rms(_run("cartesian", params, seed=0, pose_source="ekf"))
+    assert rms["II"] <= rms["I"]
+    assert rms["III"] > rms["I"]
+
+
+@pytest.mark.slow
+def test_odometry_drift_grows_and_exceeds_ekf():
+    def drift(source):
+        r = _run("cartesian", seed=0, pose_source=source)
+        pe = np.abs(r.log.pair_error)
+        iu = np.triu_indices(pe.shape[1], 1)
+        mean_abs = pe[:, iu[0], iu[1]].mean(axis=1)
+        q = len(mean_abs) // 4
+        return mean_abs[:q].mean(), mean_abs[-q:].mean()
+
+    odo_first, odo_last = drift("odometry")
+    _, ekf_last = drift("ekf")
+    assert odo_last > 3.0 * odo_first
+    assert odo_last > ekf_last
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["l-psi", "cartesian"])
+def test_env_convergence_from_perturbed_starts(law):
+    """Start poses jittered by up to 0.3 m / 10 deg: formation error (MAX over pairs) below 0.1 m after 30 s."""
+    for seed in range(5):
+        r = _run(law, seed=seed, pose_source="ground_truth", max_cycles=1000,
+                 start_jitter={"position": 0.3, "heading_deg": 10.0})
+        pe = np.abs(r.log.pair_error)
+        assert pe[0].max() > 0.05
+        assert pe[int(30.0 / r.log.dt):].max() < 0.1
