@@ -3,8 +3,10 @@
 One run measures env-steps/s and agent-steps/s for:
 
 * ``formation_env`` PettingZoo Parallel API, B = 1, scenario ``fujimori2018_large_obstacle`` (3 robots);
-* ``formation_env`` batched core (:class:`formation_env.vector.BatchedFormationEnv`), B in {1, 64, 1024, 4096};
-* PettingZoo MPE2 ``simple_spread_v3`` Parallel API, N = 3, continuous actions, B = 1 (if ``mpe2`` is installed);
+* ``formation_env`` batched core (:class:`formation_env.vector.BatchedFormationEnv`),
+  B in {1, 64, 1024, 4096};
+* PettingZoo MPE2 ``simple_spread_v3`` Parallel API, N = 3, continuous actions, B = 1 (if ``mpe2``
+  is installed);
 * VMAS on CPU, a small custom scenario written below (3 ``DiffDrive`` agents, each with a 24-ray ``Lidar``
   that sees 5 circular obstacles and the other agents; lidar readings are part of the observation),
   num_envs in {1, 64, 1024, 4096}, ``torch.set_num_threads(2)`` (if ``vmas`` is installed).
@@ -94,10 +96,11 @@ class Budget:
 def time_loop(run: Callable[[int], None], budget: Budget, min_steps: int = 3) -> tuple[int, list[float]]:
     """Warm up ``run`` (which performs n loop iterations), pick a step count, time ``budget.reps`` reps.
 
-    The warm-up doubles the step count until one call takes at least ``budget.warmup_s / 2`` (or the
-    total warm-up exceeds ``budget.warmup_s``); its last rate fixes ``n`` so that one repetition takes
-    about ``budget.rep_s``.  Returns (n, seconds of each repetition).
+    After one untimed step, the warm-up doubles the step count until one call takes at least
+    ``budget.warmup_s / 2`` (or the total warm-up exceeds ``budget.warmup_s``); its last rate fixes
+    ``n`` so that one repetition takes about ``budget.rep_s``.  Returns (n, seconds of each repetition).
     """
+    run(1)  # one-time costs (first-call allocations, lazy caches) stay out of the calibration
     n, spent, rate = 1, 0.0, 0.0
     while True:
         t0 = time.perf_counter()
@@ -317,7 +320,7 @@ def make_vmas_scenario() -> Any:
     return LidarDiffDriveScenario()
 
 
-def bench_vmas(batch: int, budget: Budget) -> CaseResult:
+def bench_vmas(batch: int, budget: Budget, threads: int = 2) -> CaseResult:
     """VMAS on CPU: ``env.step([u_0, u_1, u_2])`` with u_i (num_envs, 2), no resets (infinite horizon)."""
     res = CaseResult(f"VMAS diff-drive+lidar B={batch}", "vmas", "vmas-vectorised", batch, N_AGENTS)
     if importlib.util.find_spec("vmas") is None:
@@ -327,7 +330,7 @@ def bench_vmas(batch: int, budget: Budget) -> CaseResult:
         import torch
         import vmas
 
-        torch.set_num_threads(2)
+        torch.set_num_threads(threads)
         env = vmas.make_env(scenario=make_vmas_scenario(), num_envs=batch, device="cpu",
                             continuous_actions=True, seed=0, max_steps=None)
         obs = env.reset()
@@ -364,6 +367,11 @@ def _version(dist: str) -> str:
         return "not installed"
 
 
+def _load_average() -> list[float] | None:
+    """1/5/15-minute load averages (None where the OS has none)."""
+    return [round(x, 2) for x in os.getloadavg()] if hasattr(os, "getloadavg") else None
+
+
 def machine_info() -> dict[str, Any]:
     cpu = platform.processor() or ""
     try:
@@ -385,7 +393,14 @@ def machine_info() -> dict[str, Any]:
     except Exception:  # noqa: BLE001
         pass
     thread_vars = {k: v for k, v in sorted(os.environ.items())
-                   if k.startswith("OPENBLAS") or k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+                   if k.startswith("OPENBLAS") or k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                                       "FORMATION_ENV_GEOMETRY_THREADS")}
+    try:
+        from formation_env import geometry
+
+        fe_threads: Any = getattr(geometry, "_NUM_THREADS", "unknown")
+    except Exception as exc:  # noqa: BLE001
+        fe_threads = f"unavailable ({type(exc).__name__})"
     return {
         "cpu": cpu,
         "cpu_count": os.cpu_count(),
@@ -396,7 +411,8 @@ def machine_info() -> dict[str, Any]:
         "numpy_blas": blas,
         "thread_env_vars": thread_vars,
         "openblas_env_set": any(k.startswith("OPENBLAS") for k in thread_vars),
-        "load_average_1_5_15min": [round(x, 2) for x in os.getloadavg()] if hasattr(os, "getloadavg") else None,
+        "formation_env_geometry_threads": fe_threads,
+        "load_average_1_5_15min": _load_average(),
         "pettingzoo": _version("pettingzoo"),
         "mpe2": _version("mpe2"),
         "vmas": _version("vmas"),
@@ -421,7 +437,9 @@ def print_machine(info: dict[str, Any]) -> None:
         print(f"load average before the run (1/5/15 min): {load[0]} / {load[1]} / {load[2]}{warn}")
     env_txt = ", ".join(f"{k}={v}" for k, v in info["thread_env_vars"].items()) or "none set"
     print(f"OPENBLAS env vars set: {'yes' if info['openblas_env_set'] else 'no'} "
-          f"(thread env vars: {env_txt})")
+          f"(thread env vars: {env_txt}) | formation_env ray-kernel threads: "
+          f"{info['formation_env_geometry_threads']} | "
+          f"VMAS: torch.set_num_threads({info.get('vmas_torch_threads')})")
 
 
 def print_table(results: list[CaseResult]) -> None:
@@ -449,8 +467,8 @@ def compute_ratios(results: list[CaseResult], batches: tuple[int, ...]) -> list[
     out: list[dict[str, Any]] = []
     fe_pz = _find(results, "formation_env", "pettingzoo-parallel", 1)
     mpe = _find(results, "mpe2", "pettingzoo-parallel", 1)
-    ratio_a: dict[str, Any] = {"name": "(a) formation_env PZ B=1 env-steps/s / MPE2 simple_spread env-steps/s",
-                               "target": TARGET_RATIO, "ratio": None, "verdict": "n/a"}
+    ratio_a: dict[str, Any] = {"name": "(a) formation_env PZ B=1 env-steps/s / MPE2 simple_spread "
+                                       "env-steps/s", "target": TARGET_RATIO, "ratio": None, "verdict": "n/a"}
     if fe_pz and mpe:
         ratio_a["ratio"] = fe_pz.env_steps_per_s / mpe.env_steps_per_s
         ratio_a["verdict"] = "PASS" if ratio_a["ratio"] >= TARGET_RATIO else "MISS"
@@ -536,6 +554,10 @@ def _profile(title: str, fn: Callable[[], None], top: int) -> None:
         elif "site-packages" in fname:
             short = fname.split("site-packages/", 1)[1]
         print(f"{100.0 * tt / total:>8.1f}% {ct:>9.3f} {nc:>8}  {func} ({short}:{line})")
+    own = sorted((r for r in rows if "formation_env" in r[4]), key=lambda r: r[1], reverse=True)
+    print(f"-- formation_env functions by cumulative time (% of {total:.2f} s) --")
+    for _tt, ct, nc, func, fname, line in own[:12]:
+        print(f"{100.0 * ct / total:>8.1f}% {nc:>8}  {func} ({os.path.relpath(fname, ROOT)}:{line})")
     print()
 
 
@@ -548,6 +570,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, metavar="PATH", help="save results as JSON")
     parser.add_argument("--rep-seconds", type=float, default=None,
                         help="target seconds per timed repetition (default 0.8, --quick 0.25)")
+    parser.add_argument("--vmas-threads", type=int, default=2,
+                        help="torch.set_num_threads for VMAS (default 2)")
     parser.add_argument("--profile", action="store_true",
                         help="also cProfile the formation_env PZ B=1 and batched B=4096 steps")
     args = parser.parse_args(argv)
@@ -557,6 +581,7 @@ def main(argv: list[str] | None = None) -> int:
     batches = tuple(b for b in BATCH_SIZES if not (args.quick and b >= 4096))
 
     info = machine_info()
+    info["vmas_torch_threads"] = args.vmas_threads
     print_machine(info)
     print(f"method: warm-up ~{budget.warmup_s:.2f} s (calibrates steps/rep), then best of {budget.reps} "
           f"reps of ~{budget.rep_s:.2f} s each; time.perf_counter; actions pre-generated "
@@ -576,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
                                       N_AGENTS, status="skipped (--quick)"))
     for b in BATCH_SIZES:
         if b in batches:
-            results.append(bench_vmas(b, budget))
+            results.append(bench_vmas(b, budget, threads=args.vmas_threads))
         else:
             results.append(CaseResult(f"VMAS diff-drive+lidar B={b}", "vmas", "vmas-vectorised", b, N_AGENTS,
                                       status="skipped (--quick)"))
@@ -587,7 +612,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     ratios = compute_ratios(results, batches)
     print_ratios(ratios)
-    load_end = [round(x, 2) for x in os.getloadavg()] if hasattr(os, "getloadavg") else None
+    load_end = _load_average()
     print(f"\nbenchmark wall time: {elapsed:.1f} s; load average after (1/5/15 min): {load_end}")
 
     if args.profile:

@@ -189,10 +189,14 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.seed, args.seed + max(args.seeds, 1)))
     res: dict[str, Any] = {"settings": {"laws": LAWS, "cases": CASES, "seeds": seeds, "quick": args.quick}}
     try:
+        import dataclasses
+
         from formation_env.odometry import OdometryParams
 
         res["settings"]["odometry_defaults"] = {
-            k: v for k, v in OdometryParams().__dict__.items() if isinstance(v, (int, float))
+            f.name: f.default
+            for f in dataclasses.fields(OdometryParams)
+            if isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
         }
     except Exception as exc:  # pragma: no cover - informative only
         res["settings"]["odometry_defaults"] = f"unavailable: {exc}"
@@ -276,8 +280,14 @@ def main(argv: list[str] | None = None) -> int:
             t, mean_err, max_err = pair_stats_over_time(r)
             finals.append(float(mean_err[-1]))
             collisions.append(int(r.metrics["robot_collisions"]))
-            hits = [ev[0] for ev in r.log.events if "collision" in str(ev[2]).lower()]
-            first_hits.append(float(min(hits)) if hits else None)
+            # first time two robot centres are closer than the MiR200 body width (0.64 m): contact
+            pos = r.log.true_pose[:, :, :2]
+            dmin = np.min(
+                np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1) + 1e3 * np.eye(pos.shape[1]),
+                axis=(1, 2),
+            )
+            close = np.nonzero(dmin < 0.64)[0]
+            first_hits.append(round(float(r.log.time[close[0]]), 1) if len(close) else None)
             ax.plot(t, 1e3 * mean_err, color=color, alpha=0.8, lw=1, label=f"{source} mean |dl|" if k == 0 else None)
             ax.plot(
                 t,
@@ -400,9 +410,10 @@ def main(argv: list[str] | None = None) -> int:
     ]
     lines += [
         "",
-        "| Lissajous, Cartesian | paper | ours final mean abs dl [mm] | robot collisions per seed | first (s) |",
+        "| Lissajous, Cartesian | paper | ours final mean abs dl [mm] | robot collisions per seed | first contact [s] |",
         "|---|---|---|---|---|",
-        f"| odometry only | collide after ~3/4 of the period | {drift['odometry']['final_mean_abs_dl_mm']:.1f} | "
+        "| odometry only | collide after ~3/4 of the period | "
+        f"{drift['odometry']['final_mean_abs_dl_mm']:.1f} | "
         f"{drift['odometry']['robot_collisions']} | {drift['odometry']['first_collision_s']} |",
         f"| EKF | no collision | {drift['ekf']['final_mean_abs_dl_mm']:.1f} | {drift['ekf']['robot_collisions']} | "
         f"{drift['ekf']['first_collision_s']} |",

@@ -159,7 +159,7 @@ class Scene:
         vp = max(s.polygons.shape[2] for s in scenes)
         ks = max(s.segments.shape[1] for s in scenes)
         vp = max(vp, 3)
-        tri = np.array([[FAR, FAR], [FAR + 1e-3, FAR], [FAR, FAR + 1e-3]])
+        tri = np.array([[FAR, FAR], [FAR + 1.0, FAR], [FAR, FAR + 1.0]])
         tri = np.concatenate([tri, np.repeat(tri[-1:], vp - 3, axis=0)])
         parts: dict[str, list[np.ndarray]] = {"c": [], "e": [], "p": [], "s": []}
         for s in scenes:
@@ -239,9 +239,11 @@ def _pad(arr: np.ndarray, k: int, fill: np.ndarray) -> np.ndarray:
 
 def _check_convex_ccw(polygons: np.ndarray) -> None:
     """Raise ConfigError unless every polygon is convex, CCW and of positive area."""
+    original = polygons
+    polygons = polygons - polygons[:, :, :1]  # local coordinates: tolerances relative to the polygon's size
     nxt = np.roll(polygons, -1, axis=2)
     ex, ey = nxt[..., 0] - polygons[..., 0], nxt[..., 1] - polygons[..., 1]
-    scale = 1.0 + np.abs(polygons).max(axis=(-1, -2))
+    scale = np.abs(polygons).max(axis=(-1, -2))
     # cross(e_k, v_j - v_k) >= 0 for all k, j: every vertex on the left of every edge
     rx = polygons[:, :, None, :, 0] - polygons[:, :, :, None, 0]  # (B, K, k, j)
     ry = polygons[:, :, None, :, 1] - polygons[:, :, :, None, 1]
@@ -249,10 +251,10 @@ def _check_convex_ccw(polygons: np.ndarray) -> None:
     tol = 1e-9 * scale[..., None, None] ** 2
     bad = np.any(cross < -tol, axis=(-1, -2))
     area = 0.5 * np.sum(polygons[..., 0] * nxt[..., 1] - nxt[..., 0] * polygons[..., 1], axis=-1)
-    bad |= area <= 1e-12 * scale**2
+    bad |= ~(area > 1e-9 * scale**2)
     if np.any(bad):
         b, k = np.argwhere(bad)[0]
-        raise _fail(f"Scene.polygons[{b}, {k}]", polygons[b, k].tolist(),
+        raise _fail(f"Scene.polygons[{b}, {k}]", original[b, k].tolist(),
                     "must be a convex polygon with counter-clockwise vertices and positive area")
 
 
@@ -880,7 +882,6 @@ def _box_obstacle_distance(boxes: np.ndarray, scene: Scene) -> np.ndarray:
     cx, cy, c, s, hl, hw = (x[..., None] for x in _box_params(boxes))  # (B, N, 1)
     corners = box_corners(boxes)  # (B, N, 4, 2)
     kx, ky = corners[..., 0], corners[..., 1]
-    ex4, ey4 = np.roll(kx, -1, axis=-1) - kx, np.roll(ky, -1, axis=-1) - ky  # box edges (B, N, 4)
 
     if scene.circles.shape[1]:
         cc = scene.circles[:, None]  # (B, 1, Kc, 3)

@@ -13,10 +13,10 @@ TRUTH AND SENSOR MODEL (one call of :func:`step_estimator` = one control step of
   track_error_std * n)`` (n standard normal; scale factors clipped to [0.5, 1.5]).
 * Encoders: the wheels turn at the speeds that produce the executed (v, omega) with the *true*
   radii and track. Each measured wheel speed is ``phi * (1 + s * n1) + wheel_noise_abs * n2`` with
-  ``s = sqrt(wheel_noise_rel**2 + (slip_std * kappa)**2)``. The slip intensity
-  ``kappa = min(1, |omega| / slip_omega_ref + |dv/dt| / slip_accel_ref)`` is 0 when driving straight
-  at constant speed and 1 in hard turns or under hard acceleration. All wheel noises are white and
-  per sample (per step).
+  ``s = sqrt(wheel_noise_rel**2 + (slip_std * kappa)**2)`` and the slip intensity
+  ``kappa = min(1, |omega| / slip_omega_ref + |dv/dt| / slip_accel_ref + |domega/dt| / slip_alpha_ref)``
+  (0 when driving straight at constant speed, 1 in hard turns or under hard acceleration; dv, domega
+  are the jumps from the previous executed command). All wheel noises are white, per sample (step).
 * Odometry converts the measured wheel speeds with the *nominal* radius/track into a measured
   (v, omega) (``velocity_estimate``) and integrates it along the exact arc (``odom_pose``).
 * Gyro: ``omega_true + bias + n * gyro_noise_std / sqrt(dt)``. ``gyro_noise_std`` is a white-noise
@@ -24,42 +24,64 @@ TRUTH AND SENSOR MODEL (one call of :func:`step_estimator` = one control step of
   depend on dt. The bias starts at ``gyro_bias_std * n`` (the residual left after the usual
   standstill calibration at power-up) and random-walks with ``gyro_bias_walk`` [rad/s/sqrt(s)].
 * Accelerometer (body frame, gravity removed): ``(dv/dt, v * omega) + accel_noise_std * n`` with
-  dv/dt = (v - v_previous) / dt, the jump between the previous and the current executed speed.
+  dv/dt = (v - v_previous) / dt.
 
-EKF (the 2-D spirit of ``robot_localization``). State (K = 6) :data:`EKF_STATE` = (x, y, theta, v,
-omega, gyro bias); random-walk velocity model. Every step:
+Every call draws exactly B * N * 8 standard normals (init: B * N * 4), whatever the data.
 
-1. update (v, omega, bias) with z = (left wheel speed, right wheel speed, gyro); h(x) = ((v - b/2
-   omega) / r, (v + b/2 omega) / r, omega + bias) with the nominal r, b; R is diagonal (per-wheel
-   white noise + slip + a white stand-in ``radius_error_std`` for the systematic radius error, gyro
-   density^2 / dt) plus a 1e-12 floor; gain from the closed-form inverse of the 3x3 innovation
-   covariance; covariance in Joseph form ``(I - KH) P (I - KH)^T + K R K^T``.
-2. optionally (``ekf_use_accel``) a second scalar update with the lateral accelerometer, h = v * omega
-   (second-order term ``P_vv P_ww + P_vw^2`` added to its variance), also in Joseph form. The
-   longitudinal accelerometer is not fused: without an acceleration state it carries no
-   information on the pose that the wheel speeds do not carry far better.
-3. move the pose along the exact arc of the updated (v, omega) -- the measurements describe the
-   motion of the step just simulated, so a noiseless filter reproduces the true pose exactly --
-   then ``P <- F P F^T + diag(ekf_process_noise) * dt`` (F: arc Jacobian), symmetrised.
+EKF (the 2-D spirit of ``robot_localization``). State :data:`EKF_STATE` (K = 6) = (x, y, theta, v,
+omega, gyro bias); random-walk velocity model. Each step:
 
-The filter's measurement variances come from the same noise parameters as the simulated sensors
-(the filter is told each step's slip intensity), so ``params.scaled(0)`` gives an exact filter.
-``ekf_process_noise`` / ``ekf_initial_cov`` are filter tuning and are *not* scaled by
-:meth:`OdometryParams.scaled`.
+1. Update with z = (left wheel speed, right wheel speed, gyro), h(x) = ((v - b omega / 2) / r,
+   (v + b omega / 2) / r, omega + bias) with the nominal r, b, and diagonal R: per wheel, the white
+   noise and slip of the step plus white stand-ins for the systematic errors
+   (``(radius_error_std * phi)^2 + (track_error_std * (phi_r - phi_l))^2 / 2``); gyro
+   density^2 / dt; a 1e-10 floor. ``ekf_wheel_var`` adds robot_localization-style variances to the
+   wheel (v, omega). Internally z is mapped to (wheel v, wheel omega, gyro - wheel omega): the
+   posterior is the same, but H becomes a selector and the 3x3 innovation covariance stays well
+   conditioned with near-zero noise, so its closed-form inverse is safe. The tests check the result
+   against a textbook per-robot EKF loop.
+2. Optionally (``ekf_use_accel``), a scalar update with the lateral accelerometer, h = v * omega (the
+   second-order term ``P_vv P_ww + P_vw^2`` is added to its variance). The longitudinal
+   accelerometer is not fused: without an acceleration state it adds nothing the wheel speeds do
+   not measure far better (with it on, the drift figures below change by < 1 %).
+3. Move the pose along the exact arc of the updated (v, omega). The measurements describe the motion
+   of the step just simulated, so a noiseless filter reproduces the true pose exactly. Covariance:
+   ``P <- G P G^T + (F K) R (F K)^T + diag(ekf_process_noise) dt``, G = F (I - K H). This is the
+   Joseph-form update followed by the propagation with the arc Jacobian F (its omega column to first
+   order), computed in one product, then symmetrised.
 
-DEFAULTS (seed_facts Sec. 5; see TUNING for why the gyro differs from the proposal)
-wheel noise 1 % per sample + 0.005 rad/s; radius error 0.2 % per wheel; track error 0.5 %; slip 2 %
-at full intensity (|omega| >= 0.5 rad/s or |dv/dt| >= 1 m/s^2); gyro 3e-4 rad/s/sqrt(Hz)
-(0.017 deg/s/sqrt(Hz), a consumer MEMS gyro), 3e-5 rad/s residual bias, 2e-7 rad/s/sqrt(s) bias walk;
-accelerometer 0.02 m/s^2. EKF process noise (x, y, theta, v, omega, bias) per second =
-robot_localization's ekf.yaml values (0.05, 0.05, 0.06, 0.025, 0.02) and 1e-12; initial variances
-1e-9 for the pose (start pose known), 1 for v and omega, gyro_bias_std^2 for the bias.
+The filter's measurement variances come from the same parameters as the simulated sensors (the
+filter is told the step's slip intensity), so ``params.scaled(0)`` gives an exact filter. The EKF
+tuning (``ekf_process_noise``, ``ekf_initial_cov``, ``ekf_wheel_var``) is not scaled. ``ekf_mean`` and
+``ekf_cov`` after a step are the posterior mean moved to the end of the step, with its covariance.
 
-TUNING (filled in from the measurements reported by the tests' helper; see ``DRIFT_FIGURES``)
-The proposal's ~0.005 rad/s/sqrt(Hz) gyro is not used: that angle random walk alone gives a heading
-error of ~0.07 rad and a lateral drift of ~1.8 m over 45.6 m, twenty times the paper's 78 mm. A
-residual bias much above ~3e-5 rad/s likewise breaks the 78 mm figure; the filter cannot tell the
-bias from the wheels' own systematic heading drift, so it does not learn it within one run.
+DEFAULTS (seed_facts Sec. 5, except the gyro -- see TUNING)
+* Wheels: noise 1 % per sample + 0.005 rad/s; radius error 0.2 % per wheel; track error 0.5 %; slip
+  2 % at full intensity (|omega| >= 0.5 rad/s, |dv/dt| >= 1 m/s^2 or |domega/dt| >= 2.5 rad/s^2).
+* Gyro: 3e-4 rad/s/sqrt(Hz) (0.017 deg/s/sqrt(Hz), a consumer MEMS part); 2e-5 rad/s residual bias;
+  bias walk 2e-7 rad/s/sqrt(s).
+* Accelerometer: 0.02 m/s^2.
+* EKF process noise per second for (x, y, theta, v, omega, bias): robot_localization's ekf.yaml values
+  (0.05, 0.05, 0.06, 0.025, 0.02), and 1e-12 for the bias. Initial variances: 1e-9 for the pose
+  (the start pose is known), 1 for v and omega, gyro_bias_std^2 for the bias.
+
+TUNING (MiR200: r = 0.0625 m, b = 0.445208 m, dt = 0.05 s, 45.6 m paths; position error, mean over
+16 worlds x 3 robots = 48 independently drawn robots, seed 1)
+================================  ===========================  ===========================
+path                              odometry final / max [m]     EKF final / max [m]
+================================  ===========================  ===========================
+circle R 7.26 m, 0.3 m/s (3040)   1.41 / 1.46                  0.064 / 0.071
+Lissajous A 3 m, w 0.055 (3634)   0.71 / 0.74                  0.038 / 0.043
+================================  ===========================  ===========================
+Odometry error at 1/4, 1/2 and all of the circle: 0.26, 0.85 and 1.41 m (EKF: 0.017, 0.039,
+0.064 m). The drift *between* two robots, |e1 - e2|, is 8.4 cm on the circle and 4.6 cm on the
+Lissajous (paper: 78 mm); for odometry it is 2.1 m and 0.9 m. The odometry drift is mostly the
+differential wheel-radius error (0.33 m without it). The EKF drift comes from the gyro noise, the
+residual bias and the gyro/wheel weighting. Without the gyro noise it is 2.6 cm; without the bias,
+4.7 cm; with ``ekf_wheel_var = (0, 1e3)`` (MiR style, heading from the gyro alone), 4.1 cm.
+The proposal's ~0.005 rad/s/sqrt(Hz) gyro is not used: with it the EKF drifts 1.2 m, almost as far as
+odometry. A residual bias of 1e-4 rad/s gives 0.35 m. An uncalibrated bias (1e-3 or more) is learned
+against the wheels and brings the wheels' heading drift with it, 1.3 m.
 
 Units: metres, radians, seconds throughout.
 """
@@ -78,20 +100,20 @@ K_STATE = len(EKF_STATE)
 N_NOISE_INIT = 4  # standard normals per robot drawn by init_estimator
 N_NOISE_STEP = 8  # standard normals per robot drawn by every step_estimator call
 
-DRIFT_FIGURES: str = ""
-
 _R_FLOOR = 1e-10  # measurement-variance floor of the EKF
 _P_FLOOR = 1e-12  # initial bias-variance floor of the EKF
 _TWO_PI = 2.0 * np.pi
 # adjugate of a flattened 3x3 matrix: adj = s[A] * s[B] - s[C] * s[D]
+# adjugate of a flattened 3x3 matrix s: adj = s[I0] * s[I2] - s[I1] * s[I3] (rows of this table)
 _ADJ_INDEX = np.array(
     [
         [4, 2, 1, 5, 0, 2, 3, 1, 0],
-        [8, 7, 5, 6, 8, 3, 7, 6, 4],
         [5, 1, 2, 3, 2, 0, 4, 0, 1],
+        [8, 7, 5, 6, 8, 3, 7, 6, 4],
         [7, 8, 4, 8, 6, 5, 6, 7, 3],
     ]
 )
+_BIG_BATCH = 64  # from this many robots on, matmul operands are made contiguous first
 
 # scalar noise magnitudes multiplied by OdometryParams.scaled
 _NOISE_FIELDS = (
@@ -177,6 +199,10 @@ class OdometryParams:
         ekf_initial_cov: (5,) initial EKF variances of (x, y, theta, v, omega); the bias starts
             with ``max(gyro_bias_std**2, 1e-12)``.
         ekf_use_accel: also fuse the lateral accelerometer (h = v * omega).
+        ekf_wheel_var: (2,) extra variance the EKF adds to the wheel-odometry (v [m^2/s^2],
+            omega [rad^2/s^2]) measurements, like robot_localization's odometry twist covariance
+            (the MiR publishes 1e3 for the yaw rate, i.e. heading from the gyro alone). Filter tuning,
+            not scaled by :meth:`scaled`.
     """
 
     wheel_radius: np.ndarray
@@ -197,6 +223,7 @@ class OdometryParams:
     ekf_process_noise: tuple[float, ...] = (0.05, 0.05, 0.06, 0.025, 0.02, 1e-12)
     ekf_initial_cov: tuple[float, ...] = (1e-9, 1e-9, 1e-9, 1.0, 1.0)
     ekf_use_accel: bool = False
+    ekf_wheel_var: tuple[float, ...] = (0.0, 0.0)
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -239,6 +266,7 @@ class OdometryParams:
             set_(self, name, v)
         set_(self, "ekf_process_noise", _check_tuple("ekf_process_noise", self.ekf_process_noise, 6, False))
         set_(self, "ekf_initial_cov", _check_tuple("ekf_initial_cov", self.ekf_initial_cov, 5, True))
+        set_(self, "ekf_wheel_var", _check_tuple("ekf_wheel_var", self.ekf_wheel_var, 2, False))
         if not isinstance(self.ekf_use_accel, (bool, np.bool_)):
             raise ConfigError(f"odometry.ekf_use_accel: {self.ekf_use_accel!r} must be a bool")
         set_(self, "ekf_use_accel", bool(self.ekf_use_accel))
@@ -272,11 +300,19 @@ class OdometryParams:
         ft0 = np.eye(K_STATE)  # transposed arc Jacobian without the heading-dependent entries
         ft0[4, 2] = dt
         var_g = self.gyro_noise_std**2 / dt
-        imu_map = np.zeros((4, 3))  # (v, omega, dv, domega) -> (omega, dv/dt, 0)
-        imu_map[1, 0] = 1.0
+        imu_map = np.zeros((5, 3))  # (v, omega, dv, domega, bias) -> (omega + bias, dv/dt, 0)
+        imu_map[1, 0] = imu_map[4, 0] = 1.0
         imu_map[2, 1] = 1.0 / dt
+        # (r_left, r_right) @ r_map = flattened m2 diag(r) m2^T
+        r_map = np.einsum("nai,nbi->niab", m2, m2).reshape(n, 2, 9)
+        # constant part of cov(z'): gyro, and the extra wheel (v, omega) variances of ekf_wheel_var
+        wv, ww = self.ekf_wheel_var
+        r_const = np.array([[wv, 0.0, 0.0], [0.0, ww, -ww], [0.0, -ww, ww + var_g + _R_FLOOR]])
+        # slip_std * slip intensity = min(|(v, omega, dv, domega, bias)| @ slip, slip_std)
+        slip = np.array([0.0, 1.0 / self.slip_omega_ref, 1.0 / self.slip_accel_ref, 1.0 / self.slip_alpha_ref, 0.0])
+        slip[2:4] /= dt
+        slip *= self.slip_std
         c = {
-            "m2": m2,
             "m2_t": np.ascontiguousarray(np.swapaxes(m2, -1, -2)),
             "ft0": ft0,
             "q_dt": np.diag(np.asarray(self.ekf_process_noise) * dt),
@@ -285,16 +321,16 @@ class OdometryParams:
                 [1.0, 1.0, self.wheel_noise_abs, self.wheel_noise_abs, self.gyro_bias_walk * np.sqrt(dt)]
                 + [np.sqrt(var_g), self.accel_noise_std, self.accel_noise_std]
             ),
-            "slip": np.array(
-                [0.0, 1.0 / self.slip_omega_ref, 1.0 / (self.slip_accel_ref * dt), 1.0 / (self.slip_alpha_ref * dt)]
-            )
-            * self.slip_std,
+            "slip": slip,
             "imu_map": imu_map,
             "r_wheel": self.wheel_noise_abs**2 + _R_FLOOR,
-            "r_gyro": np.diag([0.0, 0.0, var_g + _R_FLOOR]),
+            "track_sd": self.track_error_std / np.sqrt(2.0),
+            "r_const": r_const.reshape(1, 9),
+            "r_map": r_map,
             "r_ay": self.accel_noise_std**2 + _R_FLOOR,
             "eye": np.eye(K_STATE),
-            "off4": np.array([0.0, -0.5 * np.pi, 0.5 * np.pi, 0.0]),  # cos(m + off4) = c, s, -s, c
+            "off2": np.array([0.0, -0.5 * np.pi]),  # cos(m + off2) = cos m, sin m
+            "perp": np.array([-1.0, 1.0]),
             "gt": (self.pose_source == 0)[:, None],
             "robots": np.arange(n),
             "src_index": self.pose_source.copy(),
@@ -324,6 +360,9 @@ class EstimatorState:
         imu: (B, N, 3) last gyro omega [rad/s], accel x, accel y [m/s^2] (body frame).
         wheel_map: (B, N, 2, 2) derived from wheel_scale/track_scale at init: true wheel speeds
             (left, right) [rad/s] = ``(v, omega) @ wheel_map``.
+
+    Treat the arrays as read-only: fields may share memory (``estimate`` can be a view of
+    ``odom_pose``). Merge states with :meth:`select` or ``np.where``, never in place.
     """
 
     odom_pose: np.ndarray
@@ -398,31 +437,25 @@ def init_estimator(params: OdometryParams, true_pose: np.ndarray, rng: np.random
 
 
 def _accel_update(
-    x: np.ndarray,
-    p: np.ndarray,
-    gain_t: np.ndarray,
-    rp: np.ndarray,
-    accel_y: np.ndarray,
-    var: float,
-    eye: np.ndarray,
+    x: np.ndarray, p: np.ndarray, gain_t: np.ndarray, rp: np.ndarray, accel_y: np.ndarray, c: dict
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Second, scalar update with the lateral accelerometer, h(x) = v * omega.
+    """Second, scalar update with the lateral accelerometer, h(x) = v * omega (flat (M, .) arrays).
 
-    Applies the Joseph form of the first update to ``p`` now (so the accelerometer update sees
-    the posterior), then returns a zero gain and R' for the Joseph step of the caller.
+    Applies the Joseph form of the first update to ``p`` now, so that the accelerometer update sees
+    its posterior, and returns a zero gain for the caller's combined Joseph/propagation step.
     """
-    k = np.swapaxes(gain_t, -1, -2)
+    eye = c["eye"]
     a = np.broadcast_to(eye, p.shape).copy()
-    a[..., :, 3:] -= k
-    p = a @ p @ np.swapaxes(a, -1, -2) + k @ rp @ gain_t
+    a[:, :, 3:] -= np.swapaxes(gain_t, -1, -2)
+    p = a @ p @ np.swapaxes(a, -1, -2) + np.swapaxes(gain_t, -1, -2) @ rp @ gain_t
     hv = np.zeros(x.shape)
-    hv[..., 3:5] = x[..., 4:2:-1]  # dh/dv = omega, dh/domega = v
-    ph = (p @ hv[..., None])[..., 0]
-    s = (hv[..., None, :] @ ph[..., None])[..., 0, 0] + var + p[..., 3, 3] * p[..., 4, 4] + p[..., 3, 4] ** 2
-    kk = ph / s[..., None]
-    x = x + kk * (accel_y - x[..., 3] * x[..., 4])[..., None]
-    a = eye - kk[..., :, None] * hv[..., None, :]
-    p = a @ p @ np.swapaxes(a, -1, -2) + var * (kk[..., :, None] * kk[..., None, :])
+    hv[:, 3:5] = x[:, 4:2:-1]  # dh/dv = omega, dh/domega = v
+    ph = (p @ hv[:, :, None])[:, :, 0]
+    var = c["r_ay"] + p[:, 3, 3] * p[:, 4, 4] + p[:, 3, 4] ** 2  # + second-order term of v * omega
+    kk = ph / ((hv * ph).sum(-1) + var)[:, None]
+    x = x + kk * (accel_y - x[:, 3] * x[:, 4])[:, None]
+    a = eye - kk[:, :, None] * hv[:, None, :]
+    p = a @ p @ np.swapaxes(a, -1, -2) + var[:, None, None] * (kk[:, :, None] * kk[:, None, :])
     return x, p, np.zeros(gain_t.shape), rp
 
 
@@ -453,44 +486,46 @@ def step_estimator(
         raise ConfigError(f"step_estimator.dt: {dt!r} must be > 0")
     u = true_velocity
     if u.shape != state.velocity_estimate.shape:
-        raise ConfigError(
-            f"step_estimator.true_velocity: shape {u.shape}, expected {state.velocity_estimate.shape}"
-        )
+        raise ConfigError(f"step_estimator.true_velocity: shape {u.shape}, expected {state.velocity_estimate.shape}")
     c = params._constants(dt)
     sn = rng.standard_normal(u.shape[:-1] + (N_NOISE_STEP,)) * c["nscale"]
 
     # --- encoders: true wheel speeds, slip + noise
-    ud = np.concatenate((u, u - prev_true_velocity), axis=-1)  # v, omega, dv, domega
+    bias = state.gyro_bias + sn[..., 4]
+    ud = np.concatenate((u, u - prev_true_velocity, bias[..., None]), axis=-1)  # v, w, dv, dw, bias
     kappa = np.minimum(np.abs(ud) @ c["slip"], params.slip_std)  # slip_std * slip intensity
     s2 = kappa * kappa + params.wheel_noise_rel**2  # relative wheel-speed variance this step
     phi = (u[..., None, :] @ state.wheel_map)[..., 0, :]
     phi = phi * (1.0 + np.sqrt(s2)[..., None] * sn[..., 0:2]) + sn[..., 2:4]
 
-    # --- IMU
-    bias = state.gyro_bias + sn[..., 4]
+    # --- IMU: (omega + bias, dv/dt, v omega) + noise
     imu = ud @ c["imu_map"] + sn[..., 5:8]
-    imu[..., 0] += bias
     imu[..., 2] += u[..., 0] * u[..., 1]
 
     # --- EKF update. The measurements (phi_left, phi_right, gyro) with independent noise are mapped
     # to z' = (wheel v, wheel omega, gyro - wheel omega), so that H = [e_v, e_omega, e_bias] and the
     # innovation covariance S stays well conditioned when the noise is tiny; R' = cov(z').
     x = state.ekf_mean
-    p = state.ekf_cov
+    m = x.size // K_STATE  # B * N; the covariance algebra runs on flat (B*N, ., .) stacks (faster)
+    p = state.ekf_cov.reshape(m, K_STATE, K_STATE)
     zp = (phi[..., None, :] @ c["m2_t"])[..., 0, :]
     zp[..., 2] += imu[..., 0]
     y = zp - x[..., 3:]
-    r_w = (s2 + params.radius_error_std**2)[..., None] * (phi * phi) + c["r_wheel"]
-    rp = (c["m2"] * r_w[..., None, :]) @ c["m2_t"] + c["r_gyro"]
-    s = p[..., 3:, 3:] + rp
-    sf = s.reshape(s.shape[:-2] + (9,))
-    t = sf[..., _ADJ_INDEX]
-    adj = t[..., 0, :] * t[..., 1, :] - t[..., 2, :] * t[..., 3, :]  # adjugate of S
-    det = sf[..., None, 0:3] @ adj[..., 0::3, None]  # (B,N,1,1)
-    gain_t = (adj.reshape(s.shape) @ p[..., 3:, :]) / det  # K^T (B,N,3,6)
-    x = x + (y[..., None, :] @ gain_t)[..., 0, :]
+    # wheel variances: white noise + slip + stand-ins for the systematic radius and track errors
+    dphi = (phi[..., 1] - phi[..., 0]) * c["track_sd"]
+    r_w = (s2 + params.radius_error_std**2)[..., None] * (phi * phi) + (dphi * dphi + c["r_wheel"])[..., None]
+    rp = ((r_w[..., None, :] @ c["r_map"]) + c["r_const"]).reshape(m, 3, 3)  # M diag(r) M^T + const
+    s = p[:, 3:, 3:] + rp
+    sf = s.reshape(m, 9)
+    t = sf[:, _ADJ_INDEX]
+    t = t[:, 0:2, :] * t[:, 2:4, :]
+    adj = t[:, 0, :] - t[:, 1, :]  # adjugate of S
+    det = sf[:, None, 0:3] @ adj[:, 0::3, None]  # (m,1,1)
+    gain_t = (adj.reshape(m, 3, 3) @ p[:, 3:, :]) / det  # K^T (m,3,6)
+    x = x + (y.reshape(m, 1, 3) @ gain_t).reshape(x.shape)
     if params.ekf_use_accel:
-        x, p, gain_t, rp = _accel_update(x, p, gain_t, rp, imu[..., 2], c["r_ay"], c["eye"])
+        x, p, gain_t, rp = _accel_update(x.reshape(m, K_STATE), p, gain_t, rp, imu[..., 2].reshape(m), c)
+        x = x.reshape(zp.shape[:-1] + (K_STATE,))
 
     # --- odometry and EKF pose along their arcs (stacked on axis -2: 0 odometry, 1 EKF)
     pose2 = np.concatenate((state.odom_pose[..., None, :], x[..., None, 0:3]), axis=-2)
@@ -500,28 +535,30 @@ def step_estimator(
     dtch = np.sin(ha) / ha * dt  # dt * sin(h) / h
     dist = vel2[..., 0] * dtch
     mid = pose2[..., 2] + half
-    cs = np.cos(mid[..., None] + c["off4"])  # cos, sin, -sin, cos of the mid heading
+    cs = np.cos(mid[..., None] + c["off2"])  # cos, sin of the mid heading
     new2 = np.empty_like(pose2)
-    new2[..., 0:2] = pose2[..., 0:2] + dist[..., None] * cs[..., 0:2]
+    new2[..., 0:2] = pose2[..., 0:2] + dist[..., None] * cs
     new2[..., 2] = (mid + half + np.pi) % _TWO_PI - np.pi
     xn = np.concatenate((new2[..., 1, :], x[..., 3:]), axis=-1)
+    new2.flags.writeable = False  # odom_pose and estimate may be views of it
 
     # --- EKF covariance: Joseph form and propagation in one, P <- G P G^T + (F K) R' (F K)^T + Q with
     # G = F (I - K H); F is the arc Jacobian at the updated mean (built transposed, all contiguous).
     ft = np.empty(p.shape)
-    ft[...] = c["ft0"]
-    ft[..., 2, 0:2] = dist[..., 1, None] * cs[..., 1, 2:4]
-    ft[..., 3, 0:2] = dtch[..., 1, None] * cs[..., 1, 0:2]
-    ft[..., 4, 0:2] = (0.5 * dt) * ft[..., 2, 0:2]
+    ft[:] = c["ft0"]
+    ft[:, 2, 0:2] = (dist[..., 1, None] * cs[..., 1, ::-1]).reshape(m, 2) * c["perp"]  # d (-sin, cos)
+    ft[:, 3, 0:2] = (dtch[..., 1, None] * cs[..., 1, :]).reshape(m, 2)  # dt chord (cos, sin)
+    ft[:, 4, 0:2] = (0.5 * dt) * ft[:, 2, 0:2]
     fk_t = gain_t @ ft  # (F K)^T
-    g_t = ft.copy()
-    g_t[..., 3:, :] -= fk_t
-    g = np.ascontiguousarray(np.swapaxes(g_t, -1, -2))
+    g_t = ft
+    g_t[:, 3:, :] -= fk_t
+    g = np.ascontiguousarray(np.swapaxes(g_t, -1, -2))  # batched matmul is slow on transposed operands
     fk = np.ascontiguousarray(np.swapaxes(fk_t, -1, -2))
     p = g @ p @ g_t + fk @ rp @ fk_t
     p_sym = np.add(p, np.swapaxes(p, -1, -2), out=g)  # g is no longer needed
     p_sym *= 0.5
     p_sym += c["q_dt"]
+    p_sym = p_sym.reshape(state.ekf_cov.shape)
 
     odom = new2[..., 0, :]
     uniform = c["uniform"]

@@ -671,5 +671,6 @@ def apply_formation_change(params: WorldParams, state: WorldState, change: Forma
                 raise ConfigError(f"formation change {change.follower} -> {change.leader} makes a leader cycle")
             seen.add(k)
             k = int(leader[b, k])
-    return dataclasses.replace(state, leader=leader, offset=offset, shape_code=code,
-                               nominal=nominal_distances(leader, offset))
+    nominal = nominal_distances(leader, offset)
+    return dataclasses.replace(state, leader=leader, offset=offset, shape_code=code, nominal=nominal,
+                               pair_error=nominal - pairwise_distances(state.pose))

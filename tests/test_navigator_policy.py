@@ -12,7 +12,6 @@ from formation_env.policies import list_policies, make
 from formation_env.policies.navigator import NavigatorConfig, NavigatorLeaderPolicy, NavigatorPolicy
 from formation_env.policies.navigator.config import (
     FLAG_FINAL,
-    FLAG_FRONT_RIGHT,
     FLAG_NF,
     FLAG_NR,
     FLAG_NS,
@@ -31,8 +30,7 @@ def _right_obstacle() -> np.ndarray:
 
 def _front_right_obstacle() -> np.ndarray:
     r = np.full(7, 3.5)
-    r[4] = 0.30  # -15 deg (not in F1's tracking set 1..3): front
-    r[5] = 0.25  # -30 deg: right
+    r[5] = 0.15  # -30 deg (outside F1's tracking set 1..4), below detect_diagonal: an obstacle ahead-right
     return r
 
 
@@ -93,7 +91,7 @@ def test_form_change_swaps_leader_references_and_waits() -> None:
     t = 0.2
     action = pol.act(make_packet(time=t, ranges=_front_right_obstacle()))
     st = pol.status()
-    assert st["mode_flag"] == FLAG_FRONT_RIGHT
+    assert st["mode_flag"] == FLAG_RIGHT  # Right sub-mode seen by a diagonal sonar: Form Change is judged
     req = pol.formation_request()
     assert req == FormationChange(
         follower="follower_0", leader="follower_1", distance=0.6, bearing=0.0, shape_code=71

@@ -70,8 +70,10 @@ def test_nominal_distances_follow_the_form_change(episode: object) -> None:
     tri_12 = 0.6 * math.hypot(math.cos(math.radians(15)) - math.cos(math.radians(-30)),
                               math.sin(math.radians(15)) - math.sin(math.radians(-30)))
     assert nominal[k_fc, 1, 2] == pytest.approx(tri_12, abs=1e-6)  # row k_fc = before the change
-    assert nominal[k_fc + 1, 1, 2] == pytest.approx(0.6, abs=1e-6)  # Line: 0.6 m behind F2
-    assert nominal[k_nr + 1, 1, 2] == pytest.approx(tri_12, abs=1e-6)
+    # the logged pair_error is computed inside the step, so the new nominal shows from the next row
+    assert nominal[k_fc + 2, 1, 2] == pytest.approx(0.6, abs=1e-6)  # Line: 0.6 m behind F2
+    assert nominal[k_nr - 1, 1, 2] == pytest.approx(0.6, abs=1e-6)
+    assert nominal[k_nr + 2, 1, 2] == pytest.approx(tri_12, abs=1e-6)
 
 
 def test_env_set_formation_changes_nominal_distances() -> None:

@@ -111,9 +111,9 @@ def test_ground_truth_source_returns_truth_exactly() -> None:
     [(0.3, 0.2), (0.25, 0.0), (-0.2, 0.0), (-0.1, -1.0), (0.0, 0.8), (0.0, 0.0), (1.0, -1.5)],
 )
 def test_noiseless_odometry_and_ekf_follow_truth(command: tuple[float, float]) -> None:
-    params = od.OdometryParams(
-        np.array([0.0625, 0.08, 0.1]), np.array([0.445, 0.3, 0.5]), np.array([1, 2, 0])
-    ).scaled(0.0)
+    params = od.OdometryParams(np.array([0.0625, 0.08, 0.1]), np.array([0.445, 0.3, 0.5]), np.array([1, 2, 0])).scaled(
+        0.0
+    )
     rng = np.random.default_rng(0)
     start = rng.uniform(-2, 2, (2, 3, 3))
     truths, states = drive(params, np.tile(command, (2000, 1)), 2, rng, start=start)
@@ -140,9 +140,18 @@ def test_noiseless_ekf_follows_changing_commands(use_accel: bool) -> None:
 def test_systematic_errors_alone_give_closed_form_wheel_velocity() -> None:
     params = mir_params(2, source=1, radius_error_std=0.01, track_error_std=0.02)
     params = od.OdometryParams(
-        params.wheel_radius, params.track_width, params.pose_source, radius_error_std=0.01, track_error_std=0.02,
-        wheel_noise_rel=0.0, wheel_noise_abs=0.0, slip_std=0.0, gyro_noise_std=0.0, gyro_bias_std=0.0,
-        gyro_bias_walk=0.0, accel_noise_std=0.0,
+        params.wheel_radius,
+        params.track_width,
+        params.pose_source,
+        radius_error_std=0.01,
+        track_error_std=0.02,
+        wheel_noise_rel=0.0,
+        wheel_noise_abs=0.0,
+        slip_std=0.0,
+        gyro_noise_std=0.0,
+        gyro_bias_std=0.0,
+        gyro_bias_walk=0.0,
+        accel_noise_std=0.0,
     )
     rng = np.random.default_rng(2)
     state = od.init_estimator(params, np.zeros((3, 2, 3)), rng)
@@ -290,7 +299,10 @@ def _reference_run(params: od.OdometryParams, cmds: np.ndarray, start: np.ndarra
             x = np.zeros(6)
             x[:3] = start[w, i]
             p = np.diag(list(params.ekf_initial_cov) + [max(params.gyro_bias_std**2, 1e-12)])
-            h = np.array([[0, 0, 0, 1 / r, -track / (2 * r), 0], [0, 0, 0, 1 / r, track / (2 * r), 0], [0, 0, 0, 0, 1, 1]])
+            h = np.zeros((3, 6))  # z = (phi_left, phi_right, gyro)
+            h[0, 3] = h[1, 3] = 1 / r
+            h[0, 4], h[1, 4] = -track / (2 * r), track / (2 * r)
+            h[2, 4] = h[2, 5] = 1.0
             prev = np.zeros(2)
             for k, cmd in enumerate(cmds):
                 e = draws[k + 1][w, i]
@@ -309,7 +321,10 @@ def _reference_run(params: od.OdometryParams, cmds: np.ndarray, start: np.ndarra
                 odom = integrate_arc(odom, np.array(v_m), np.array(om_m), DT)
                 z = np.array([phi[0], phi[1], gyro])
                 var_phi = (rel**2 + params.radius_error_std**2) * phi**2 + params.wheel_noise_abs**2 + 1e-10
+                var_phi += 0.5 * (params.track_error_std * (phi[1] - phi[0])) ** 2
                 rr = np.diag([var_phi[0], var_phi[1], params.gyro_noise_std**2 / DT + 1e-10])
+                a_inv = np.linalg.inv(np.array([[r / 2, r / 2], [-r / track, r / track]]))  # (v, w) -> phi
+                rr[:2, :2] += a_inv @ np.diag(params.ekf_wheel_var) @ a_inv.T
                 gain = p @ h.T @ np.linalg.inv(h @ p @ h.T + rr)
                 x = x + gain @ (z - h @ x)
                 a = np.eye(6) - gain @ h
@@ -317,8 +332,8 @@ def _reference_run(params: od.OdometryParams, cmds: np.ndarray, start: np.ndarra
                 if params.ekf_use_accel:  # scalar update with accel y = v * omega (second-order variance)
                     accel_y = v * om + params.accel_noise_std * e[7]
                     hv = np.array([0, 0, 0, x[4], x[3], 0])
-                    var = params.accel_noise_std**2 + 1e-10
-                    s_ay = hv @ p @ hv + var + p[3, 3] * p[4, 4] + p[3, 4] ** 2
+                    var = params.accel_noise_std**2 + 1e-10 + p[3, 3] * p[4, 4] + p[3, 4] ** 2
+                    s_ay = hv @ p @ hv + var
                     k_ay = p @ hv / s_ay
                     x = x + k_ay * (accel_y - x[3] * x[4])
                     a = np.eye(6) - np.outer(k_ay, hv)
@@ -338,13 +353,22 @@ def _reference_run(params: od.OdometryParams, cmds: np.ndarray, start: np.ndarra
     return out
 
 
-@pytest.mark.parametrize("use_accel", [False, True])
-def test_vectorised_equals_plain_loop_reference(use_accel: bool) -> None:
+@pytest.mark.parametrize(("use_accel", "wheel_var"), [(False, (0.0, 0.0)), (True, (0.01, 0.3))])
+def test_vectorised_equals_plain_loop_reference(use_accel: bool, wheel_var: tuple[float, float]) -> None:
     params = od.OdometryParams(
-        np.array([0.0625, 0.08, 0.1]), np.array([0.445, 0.3, 0.5]), np.array([1, 2, 2]),
-        wheel_noise_rel=0.05, radius_error_std=0.02, track_error_std=0.03, slip_std=0.1,
-        gyro_noise_std=0.01, gyro_bias_std=0.01, gyro_bias_walk=0.001, accel_noise_std=0.01,
+        np.array([0.0625, 0.08, 0.1]),
+        np.array([0.445, 0.3, 0.5]),
+        np.array([1, 2, 2]),
+        wheel_noise_rel=0.05,
+        radius_error_std=0.02,
+        track_error_std=0.03,
+        slip_std=0.1,
+        gyro_noise_std=0.01,
+        gyro_bias_std=0.01,
+        gyro_bias_walk=0.001,
+        accel_noise_std=0.01,
         ekf_use_accel=use_accel,
+        ekf_wheel_var=wheel_var,
     )
     b, n = 2, 3
     gen = np.random.default_rng(21)
@@ -363,6 +387,29 @@ def test_vectorised_equals_plain_loop_reference(use_accel: bool) -> None:
         assert last.gyro_bias[w, i] == pytest.approx(bias, rel=1e-12)
     assert np.array_equal(last.estimate[:, 0], last.odom_pose[:, 0])
     assert np.array_equal(last.estimate[:, 1:], last.ekf_mean[:, 1:, :3])
+
+
+def test_ekf_wheel_var_makes_heading_gyro_based() -> None:
+    """Precise but biased wheels vs a noisy unbiased gyro: inflating the wheel yaw-rate variance
+    (robot_localization style) makes the EKF heading follow the gyro alone."""
+    kw = {
+        "radius_error_std": 0.02,
+        "wheel_noise_rel": 0.001,
+        "wheel_noise_abs": 0.0,
+        "slip_std": 0.0,
+        "gyro_noise_std": 1e-3,
+        "gyro_bias_std": 0.0,
+        "gyro_bias_walk": 0.0,
+    }
+    cmds = np.tile([0.3, 0.05], (1000, 1))
+    heading = {}
+    for wv in ((0.0, 0.0), (0.0, 1e3)):
+        truths, states = drive(mir_params(3, ekf_wheel_var=wv, **kw), cmds, 8, np.random.default_rng(3))
+        heading[wv] = pose_error(states[-1].ekf_mean[..., :3], truths[-1])[..., 2].mean()
+        odom_heading = pose_error(states[-1].odom_pose, truths[-1])[..., 2].mean()
+    assert heading[(0.0, 0.0)] < 0.1 * odom_heading  # the radius-error stand-in already discounts wheels
+    assert heading[(0.0, 1e3)] < 0.2 * heading[(0.0, 0.0)]
+    assert heading[(0.0, 1e3)] < 3 * 1e-3 * np.sqrt(1000 * DT)  # gyro angle random walk
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -479,6 +526,7 @@ def test_pose_source_names() -> None:
         ({"ekf_process_noise": (0.1,) * 5 + (-1.0,)}, "ekf_process_noise"),
         ({"ekf_initial_cov": (1.0, 1.0, 0.0, 1.0, 1.0)}, r"ekf_initial_cov: .* must be 5 finite values > 0"),
         ({"ekf_use_accel": 1}, "ekf_use_accel: 1 must be a bool"),
+        ({"ekf_wheel_var": (0.0, -1.0)}, r"ekf_wheel_var: \(0.0, -1.0\) must be 2 finite values >= 0"),
     ],
 )
 def test_params_validation(kwargs: dict, match: str) -> None:

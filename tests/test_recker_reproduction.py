@@ -67,13 +67,25 @@ def test_full_lissajous_ground_truth_fig5_fig6():
 
 @pytest.mark.slow
 def test_fig7_reference_and_input_filter_under_ekf():
-    """Same seed (same sensor noise draws) for the three cases of Fig. 7."""
-    rms = {}
-    for case, params in {"I": {"source": "actual"}, "II": {"source": "reference"},
-                         "III": {"source": "actual", "filter_window": 1}}.items():
-        rms[case] = _pooled_rms(_run("cartesian", params, seed=0, pose_source="ekf"))
-    assert rms["II"] <= rms["I"]
-    assert rms["III"] > rms["I"]
+    """Fig. 7 box heights (IQR of the pooled Delta l_ij), EKF estimates, seeds 0 and 1 for every case.
+
+    Measured (baselines/reproduce_recker2020.py, seeds 0-1): IQR I 29.1 mm, II 26.5 mm, III 45.0 mm.
+    """
+    iqr = {}
+    for case, params in {
+        "I": {"source": "actual"},
+        "II": {"source": "reference"},
+        "III": {"source": "actual", "filter_window": 1},
+    }.items():
+        vals = []
+        for seed in (0, 1):
+            pe = _run("cartesian", params, seed=seed, pose_source="ekf").log.pair_error
+            iu = np.triu_indices(pe.shape[1], 1)
+            vals.append(pe[:, iu[0], iu[1]].ravel())
+        q1, q3 = np.percentile(np.concatenate(vals), [25, 75])
+        iqr[case] = q3 - q1
+    assert iqr["II"] <= iqr["I"]
+    assert iqr["III"] > 1.2 * iqr["I"]
 
 
 @pytest.mark.slow
@@ -95,10 +107,29 @@ def test_odometry_drift_grows_and_exceeds_ekf():
 @pytest.mark.slow
 @pytest.mark.parametrize("law", ["l-psi", "cartesian"])
 def test_env_convergence_from_perturbed_starts(law):
-    """Start poses jittered by up to 0.3 m / 10 deg: formation error (MAX over pairs) below 0.1 m after 30 s."""
+    """Start poses jittered by up to 0.3 m / 10 deg, 5 seeds, ground truth; checked after 30 s.
+
+    Cartesian: every pair error below 0.1 m. l-psi: its controlled outputs (l, psi of the offset
+    point) within 2 cm / 0.02 rad of their targets for every follower. (l-psi leaves the heading
+    as internal dynamics: from such starts a follower can settle with its offset point on target
+    but its heading turned, so the *centre* pair error is not guaranteed; see docs/policies_recker.md.)
+    """
     for seed in range(5):
-        r = _run(law, seed=seed, pose_source="ground_truth", max_cycles=1000,
-                 start_jitter={"position": 0.3, "heading_deg": 10.0})
+        r = _run(
+            law,
+            seed=seed,
+            pose_source="ground_truth",
+            max_cycles=1000,
+            start_jitter={"position": 0.3, "heading_deg": 10.0},
+        )
         pe = np.abs(r.log.pair_error)
+        k0 = int(30.0 / r.log.dt)
         assert pe[0].max() > 0.05
-        assert pe[int(30.0 / r.log.dt):].max() < 0.1
+        if law == "cartesian":
+            assert pe[k0:].max() < 0.1
+        else:
+            for st in r.log.status[k0:]:
+                for agent, s in st.items():
+                    if agent.startswith("follower"):
+                        assert abs(s["l"] - s["l_ref"]) < 0.02
+                        assert abs(np.angle(np.exp(1j * (s["psi"] - s["psi_ref"])))) < 0.02

@@ -182,14 +182,14 @@ class NavigatorConfig:
     # Keep Command
     keep_time: float = 1.0
     # sonar / leader estimate
-    echo_depth: float = 0.22
+    echo_depth: float = 0.26
     assign_half_width: float = math.radians(40.0)
     exclude_half_width: float = math.radians(40.0)
     visibility_radius: float = 0.24
     fix_with_stale: bool = False
     gate: float = 0.12
     gate_growth: float = 0.1
-    shadow_margin: float = 0.06
+    shadow_margin: float = 0.1
     clear_gate: float = 0.35
     gate_max: float = 0.6
     estimate_gain: float = 0.3
@@ -204,11 +204,11 @@ class NavigatorConfig:
     omega_follow_max: float = 0.8
     # avoidance
     detect_front: float = 0.45
-    detect_diagonal: float = 0.3
+    detect_diagonal: float = 0.22
     detect_side: float = 0.12
     back_distance: float = 0.15
     v_slow: float = 0.05
-    omega_avoid: float = 0.6
+    omega_avoid: float = 0.4
     k_side: float = 3.0
     omega_side_max: float = 0.4
     k_centre: float = 2.0

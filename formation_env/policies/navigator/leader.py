@@ -44,6 +44,7 @@ class LeaderNavigator:
         self.back_until = -math.inf
         self.shape_code = int(packet.shape_code)
         self.goal_distance = math.nan
+        self.arrived = False
 
     def step(self, packet: SensorPacket) -> tuple[float, float]:
         cfg = self.cfg
@@ -51,6 +52,12 @@ class LeaderNavigator:
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         ranges = np.asarray(packet.sonar_ranges, dtype=np.float64)
         self.shape_code = int(packet.shape_code)
+        if packet.goal is not None and float(np.hypot(*(np.asarray(packet.goal) - pose[:2]))) < cfg.final_stop:
+            self.arrived = True
+        if self.arrived:  # at the goal: stay stopped (no more avoidance manoeuvres)
+            self.flag = FLAG_FINAL
+            self.command = (0.0, 0.0)
+            return 0.0, 0.0
         detected = avoidance.detect_obstacles(ranges, self.thresholds)
         flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
         if t < self.back_until:

@@ -5,8 +5,9 @@ Follower, each control step (Fig. 5):
 * **Mode Decision**: an obstacle seen by a non-tracking sonar (or by a tracking sonar, closer than
   the predicted leader) -> **A-mode** with its sub-mode; otherwise **N-mode**; **F-mode** when the
   leader estimate is near the goal and nothing is detected.
-* **A-mode**: on entry, *Form Change* when judged (a front-group detection by a follower that has a
-  Line leader configured and is still in its original shape): new leader, Line references, new
+* **A-mode**: on entry, *Form Change* when judged (a detection ahead -- a front sub-mode, or any
+  sonar within 70 deg of the heading -- by a follower that has a Line leader configured and is
+  still in its original shape): new leader, Line references, new
   tracking sonars, then *Wait* (stand still ``wait_time``). Then the sub-mode command. Leader
   estimate by *Move Prediction* (Eq. 6), tracking set by *Sonar Prediction* (Eqs. 4-5).
 * **N-mode / Nav Select**: N-s-mode (*Keep Command*: hold the last A command for ``keep_time``) right
@@ -191,10 +192,11 @@ class FollowerNavigator:
     # ------------------------------------------------------------ Form Change
     def _judge_form_change(self, flag: int) -> bool:
         cfg = self.cfg
+        ahead = bool(np.any(self._detected & (np.abs(self.angles) < np.radians(70.0))))
         return (
             cfg.use_form_change
             and not self.state.form_changed
-            and flag in _FRONT_FLAGS
+            and (flag in _FRONT_FLAGS or ahead)
             and self.agent in cfg.form_change_leaders
         )
 
@@ -362,7 +364,8 @@ class FollowerNavigator:
                 st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
             else:
                 st.flag = FLAG_NR
-                return approach.approach_command(pose, rec.target, cfg.v_max, cfg.nr_gain_heading)
+                v, w = approach.approach_command(pose, rec.target, cfg.v_max, cfg.nr_gain_heading)
+                return v, float(np.clip(w, -cfg.omega_follow_max, cfg.omega_follow_max))
         return self._follow(t, pose, ranges, fired, goal)
 
     def _follow(
