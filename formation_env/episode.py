@@ -166,6 +166,12 @@ def run_episode(
         actions_log.append(np.array([actions[a] for a in agents], dtype=np.float64))
         commands_log.append(w.command[0].copy())
         rewards_log.append(np.array([rew[a] for a in agents]))
+        if w.new_collisions[0].any():
+            n = len(agents)
+            contact = w.contact[0]
+            for i in np.flatnonzero(w.new_collisions[0]):
+                others = [agents[j] for j in range(n) if contact[i, j]] + (["an obstacle"] if contact[i, n] else [])
+                events.append((float(w.step[0] * env.params.dt), agents[i], "collision with " + ", ".join(others)))
         if env.agents:
             changed = False
             for a in agents:

@@ -26,6 +26,7 @@ Exactness
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -60,6 +61,7 @@ _BOX_TYPE = 4
 _CHUNK_ELEMENTS = 1 << 16  # ray-shape pairs per chunk (keeps temporaries in L2 cache)
 _FLOAT32_MIN_PAIRS = 1 << 17  # "auto" precision switches to float32 above this many ray-shape pairs
 _NEWTON_ITERATIONS = 10
+_SCRATCH_MIN_PAIRS = 1 << 14  # problems this large reuse per-thread scratch buffers
 
 
 def _fail(field: str, value: object, constraint: str) -> ConfigError:
@@ -428,7 +430,8 @@ def _trace(o: np.ndarray, d: np.ndarray, rmax: np.ndarray | None, scene: Scene, 
         if chunk >= b:
             if o.dtype != cdtype:
                 o, d = o.astype(cdtype), d.astype(cdtype)
-            dist, cos_inc, robot = _trace_chunk(o, d, prep, box_prep, kinds, details)
+            dist, cos_inc, robot = _trace_chunk(o, d, prep, box_prep, kinds, details,
+                                                _Scratch(per_world * b >= _SCRATCH_MIN_PAIRS))
             if dist.dtype != np.float64:
                 dist = dist.astype(np.float64)
         else:
@@ -440,9 +443,10 @@ def _trace(o: np.ndarray, d: np.ndarray, rmax: np.ndarray | None, scene: Scene, 
                 sl = slice(b0, min(b, b0 + chunk))
                 cprep = {k: (v[:, :, sl] if k.startswith("p_") else v[:, sl]) for k, v in prep.items()
                          if v.ndim >= 4}
-                cbox = None if box_prep is None else {k: (v if k == "own" else v[:, sl]) for k, v in box_prep.items()}
+                cbox = None if box_prep is None else {k: v[:, sl] for k, v in box_prep.items()}
                 with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                    res = _trace_chunk(o[sl].astype(cdtype), d[:, sl].astype(cdtype), cprep, cbox, kinds, details)
+                    res = _trace_chunk(o[sl].astype(cdtype), d[:, sl].astype(cdtype), cprep, cbox, kinds, details,
+                                       _Scratch(True))
                 dist[sl] = res[0]
                 if details:
                     cos_inc[sl] = res[1]
@@ -514,21 +518,21 @@ def _run_chunks(work: Callable[[int], None], starts: range) -> None:
 
 
 def _box_prep(boxes: np.ndarray, dtype: type) -> dict[str, np.ndarray]:
-    """Robot boxes in kernel layout: centre and conj(rotation) (N, B, 1, 1), half-extents (N, B, 1, 1, 2)."""
+    """Robot boxes in kernel layout: centre c and conj(rotation) crot (N, B, 1, 1); slab bases lo/hi
+    (N, B, N, 1, 2) = -/+ half-extents, +BIG where the box belongs to the ray's robot (never hit)."""
     bt = boxes.transpose(1, 0, 2)[:, :, None, None, :]  # (N, B, 1, 1, 5) view
     n = boxes.shape[1]
     own = _OWN_CACHE.get((n, dtype))
     if own is None:
-        own = np.zeros((n, 1, 1, n, 1), dtype=dtype)
-        own[np.arange(n), 0, 0, np.arange(n)] = _BIG
+        own = np.zeros((n, 1, n, 1, 1), dtype=dtype)
+        own[np.arange(n), 0, np.arange(n)] = _BIG
         _OWN_CACHE[(n, dtype)] = own
     c = bt[..., 0] + 1j * bt[..., 1]
     crot = np.exp(-1j * bt[..., 2])
     ext = bt[..., 3:5]
     if dtype is np.float32:
         c, crot, ext = c.astype(np.complex64), crot.astype(np.complex64), ext.astype(np.float32)
-    # own: (N, 1, 1, N, 1), +BIG where the box belongs to the ray's robot
-    return {"c": c, "crot": crot, "ext": ext, "own": own}
+    return {"c": c, "crot": crot, "ext": ext, "lo": own - ext, "hi": own + ext}
 
 
 def _pairs(z: np.ndarray) -> np.ndarray:
@@ -536,81 +540,150 @@ def _pairs(z: np.ndarray) -> np.ndarray:
     return z.view(z.real.dtype).reshape(z.shape + (2,))
 
 
+class _Scratch:
+    """Reusable work arrays of the ray kernel, one store per thread.
+
+    Fresh large temporaries cost NumPy a page-faulting allocation each time; reusing buffers keyed
+    by name (re-allocated only when the shape changes) makes the big-batch kernel several times
+    faster. Disabled (returns None, so NumPy allocates) for small problems.
+    """
+
+    _local = threading.local()
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        if enabled:
+            store = getattr(self._local, "store", None)
+            if store is None:
+                store = self._local.store = {}
+            self.store: dict[str, np.ndarray] = store
+
+    def __call__(self, name: str, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray | None:
+        if not self.enabled:
+            return None
+        a = self.store.get(name)
+        if a is None or a.shape != shape or a.dtype != dtype:
+            a = self.store[name] = np.empty(shape, dtype)
+        return a
+
+
 def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box: dict[str, np.ndarray] | None,
-                 kinds: tuple[int, ...],
-                 details: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+                 kinds: tuple[int, ...], details: bool,
+                 S: _Scratch) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:  # noqa: N803
     """Nearest hits for one chunk of worlds: origins o (Bc, N, G), directions d (Rr, Bc, N, G).
 
     ``prep`` and ``box`` hold the chunk's shape parameters. Each shape type yields V
     (K, Rr, Bc, N, G): the hit distance; NaN or > 1e20 for a miss; 0 for a ray starting inside a
-    solid shape.
+    solid shape. Per-ray work is done in place in scratch buffers.
     """
-    ft = o.real.dtype.type
-    big, nbig, zero = ft(_BIG), ft(-_BIG), ft(0.0)
+    ct = o.dtype
+    ft = o.real.dtype
+    big, nbig, zero = ft.type(_BIG), ft.type(-_BIG), ft.type(0.0)
+    rr, bc, n, g = d.shape
     de = d[None]  # (1, Rr, Bc, N, G)
     values: list[np.ndarray | None] = [None] * 5
 
     if kinds[0]:  # circles: |o + t d - c|^2 = r^2; wc = conj(c - o)
+        sr = (kinds[0], rr, bc, n, g)
         wc = prep["c_cc"] - np.conj(o)
         cc = (wc * np.conj(wc)).real - prep["c_r2"]
-        bp = (wc[:, None] * de).real  # (c - o) . d
-        tn = bp - np.sqrt(bp * bp - cc[:, None])
-        values[0] = np.maximum(tn, tn * nbig) * (cc > 0)[:, None]
+        outside = (cc > 0).astype(ft)[:, None]
+        bp = np.multiply(wc[:, None], de, out=S("c_q", sr, ct)).real  # (c - o) . d
+        t = np.multiply(bp, bp, out=S("c_t", sr, ft))
+        np.subtract(t, cc[:, None], out=t)
+        np.sqrt(t, out=t)
+        np.subtract(bp, t, out=t)
+        u = np.multiply(t, nbig, out=S("c_u", sr, ft))
+        np.maximum(t, u, out=t)
+        values[0] = np.multiply(t, outside, out=t)
 
     if kinds[1]:  # ellipses, exact, in the unit-circle frame of each ellipse
+        sr = (kinds[1], rr, bc, n, g)
         crot, inv = prep["e_crot"], prep["e_inv"]  # (K, Bc, 1, 1), (K, Bc, 1, 1, 2)
-        pu = (_pairs((prep["e_c"] - o) * crot) * inv).view(o.dtype)[..., 0]  # (c - o) in the unit frame
+        pu = (_pairs((prep["e_c"] - o) * crot) * inv).view(ct)[..., 0]  # (c - o) in the unit frame
         pc = np.conj(pu)
-        cq = (pu * pc).real - 1
-        qu = (_pairs(de * crot[:, None]) * inv[:, None]).view(o.dtype)[..., 0]  # (K, Rr, Bc, N, G)
-        aq = (qu * np.conj(qu)).real
-        bq = (pc[:, None] * qu).real
-        tn = (bq - np.sqrt(bq * bq - aq * cq[:, None])) / aq
-        values[1] = np.maximum(tn, tn * nbig) * (cq > 0)[:, None]
+        cq = ((pu * pc).real - 1)[:, None]
+        outside = (cq > 0).astype(ft)
+        qu = np.multiply(de, crot[:, None], out=S("e_q", sr, ct))  # direction in the unit frame:
+        qp = _pairs(qu)
+        np.multiply(qp, inv[:, None], out=qp)
+        aq = np.multiply(qu.real, qu.real, out=S("e_a", sr, ft))
+        t = np.multiply(qu.imag, qu.imag, out=S("e_t", sr, ft))
+        np.add(aq, t, out=aq)
+        bq = np.multiply(pc[:, None], qu, out=S("e_b", sr, ct)).real
+        u = np.multiply(aq, cq, out=S("e_u", sr, ft))
+        np.multiply(bq, bq, out=t)
+        np.subtract(t, u, out=t)
+        np.sqrt(t, out=t)
+        np.subtract(bq, t, out=t)
+        np.divide(t, aq, out=t)
+        np.multiply(t, nbig, out=u)
+        np.maximum(t, u, out=t)
+        values[1] = np.multiply(t, outside, out=t)
 
     if kinds[2]:  # convex polygons: half-plane clipping with unit inward normals n (cn = conj(n))
         cn = prep["p_cn"]  # (Kp, V, Bc, 1, 1)
+        sp = cn.shape[:2] + (rr, bc, n, g)
         num = ((prep["p_v"] - o) * cn).real[:, :, None]  # n . (v - o)
-        den = (cn[:, :, None] * de[None]).real  # n . d, (Kp, V, Rr, Bc, N, G)
-        rt = num / den
-        sg = np.copysign(big, den)
-        t_enter = np.fmax.reduce(np.minimum(rt, sg), axis=1, initial=-np.inf)
-        t_exit = np.fmin.reduce(np.maximum(rt, sg), axis=1, initial=np.inf)
-        v = np.maximum(t_enter, zero)
-        values[2] = np.maximum(v, (v - t_exit) * big)
+        den = np.multiply(cn[:, :, None], de[None], out=S("p_q", sp, ct)).real  # n . d
+        rt = np.divide(num, den, out=S("p_r", sp, ft))
+        sg = np.copysign(big, den, out=S("p_s", sp, ft))
+        lo = np.minimum(rt, sg, out=S("p_l", sp, ft))
+        np.maximum(rt, sg, out=rt)
+        sr = (sp[0],) + sp[2:]
+        t = np.fmax.reduce(lo, axis=1, initial=-np.inf, out=S("p_t", sr, ft))
+        t_exit = np.fmin.reduce(rt, axis=1, initial=np.inf, out=S("p_x", sr, ft))
+        np.maximum(t, zero, out=t)
+        np.subtract(t, t_exit, out=t_exit)
+        np.multiply(t_exit, big, out=t_exit)
+        values[2] = np.maximum(t, t_exit, out=t)
 
     if kinds[3]:  # segments p0 -> p1
+        sr = (kinds[3], rr, bc, n, g)
         oc = np.conj(o)
         cw0 = prep["s_cp0"] - oc  # conj(p0 - o)
         cw1 = prep["s_cp1"] - oc
         tnum = (cw0 * np.conj(cw1)).imag[:, None]  # (p0 - o) x (p1 - o)
-        c0 = (cw0[:, None] * de).imag  # (p0 - o) x d
-        c1 = (cw1[:, None] * de).imag
-        t = tnum / (c0 - c1)
-        values[3] = np.maximum(np.maximum(t, t * nbig), (c0 * c1) * big)
+        c0 = np.multiply(cw0[:, None], de, out=S("s_q0", sr, ct)).imag  # (p0 - o) x d
+        c1 = np.multiply(cw1[:, None], de, out=S("s_q1", sr, ct)).imag
+        t = np.subtract(c0, c1, out=S("s_t", sr, ft))
+        np.divide(tnum, t, out=t)
+        u = np.multiply(t, nbig, out=S("s_u", sr, ft))
+        np.maximum(t, u, out=t)
+        np.multiply(c0, c1, out=u)
+        np.multiply(u, big, out=u)
+        values[3] = np.maximum(t, u, out=t)
 
     if kinds[4]:  # other robots' boxes: slab test in each box frame
-        crot, ext = box["crot"], box["ext"]  # (N, Bc, 1, 1), (N, Bc, 1, 1, 2)
-        rel = _pairs((o - box["c"]) * crot)  # (N, Bc, N, G, 2)
-        lo, hi = -ext - rel, ext - rel
-        inv = 1 / _pairs(de * crot[:, None])  # (N, Rr, Bc, N, G, 2)
-        a1, a2 = lo[:, None] * inv, hi[:, None] * inv
-        tmin, tmax = np.fmin(a1, a2), np.fmax(a1, a2)
-        t_enter = np.fmax(tmin[..., 0], tmin[..., 1])
-        t_exit = np.fmin(tmax[..., 0], tmax[..., 1])
-        v = np.maximum(t_enter, zero)
-        values[4] = np.maximum(v, (v - t_exit) * big) + box["own"]  # never the robot's own box
+        sr = (kinds[4], rr, bc, n, g)
+        crot = box["crot"]  # (N, Bc, 1, 1)
+        rel = _pairs((o - box["c"]) * crot)  # (N, Bc, N, G, 2) ray start in each box frame
+        lo, hi = box["lo"] - rel, box["hi"] - rel  # slab bounds; +BIG for the ray's own robot: never hit
+        q = np.multiply(de, crot[:, None], out=S("b_q", sr, ct))
+        a2 = _pairs(q)
+        np.reciprocal(a2, out=a2)
+        a1 = np.multiply(lo[:, None], a2, out=S("b_a", sr + (2,), ft))
+        np.multiply(hi[:, None], a2, out=a2)
+        tmin = np.fmin(a1, a2, out=S("b_m", sr + (2,), ft))
+        np.fmax(a1, a2, out=a2)
+        t = np.fmax(tmin[..., 0], tmin[..., 1], out=S("b_t", sr, ft))
+        t_exit = np.fmin(a2[..., 0], a2[..., 1], out=S("b_x", sr, ft))
+        np.maximum(t, zero, out=t)
+        np.subtract(t, t_exit, out=t_exit)
+        np.multiply(t_exit, big, out=t_exit)
+        values[4] = np.maximum(t, t_exit, out=t)
 
     present = [i for i in range(5) if values[i] is not None]
     if not present:
         inf = np.full(o.shape, np.inf)
         return inf, (np.ones_like(inf) if details else None), (np.full(inf.shape, -1) if details else None)
-    mins = [np.fmin.reduce(values[i], axis=0, initial=np.inf) for i in present]  # each (Rr, Bc, N, G)
+    mins = [np.fmin.reduce(values[i], axis=0, initial=np.inf, out=S(f"min{i}", d.shape, ft))
+            for i in present]  # each (Rr, Bc, N, G)
     if not details:
         best = mins[0]
         for m in mins[1:]:
             np.minimum(best, m, out=best)
-        return (best[0] if best.shape[0] == 1 else best.min(axis=0)), None, None
+        return (best[0].copy() if best.shape[0] == 1 else best.min(axis=0)), None, None
 
     stacked = np.stack(mins)  # (T, Rr, Bc, N, G)
     type_idx = np.argmin(stacked, axis=0)

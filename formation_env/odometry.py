@@ -43,7 +43,7 @@ omega, gyro bias); random-walk velocity model. Each step:
 2. Optionally (``ekf_use_accel``), a scalar update with the lateral accelerometer, h = v * omega (the
    second-order term ``P_vv P_ww + P_vw^2`` is added to its variance). The longitudinal
    accelerometer is not fused: without an acceleration state it adds nothing the wheel speeds do
-   not measure far better (with it on, the drift figures below change by < 1 %).
+   not measure far better. (Turning the lateral update on changes the drift figures below by < 1 %.)
 3. Move the pose along the exact arc of the updated (v, omega). The measurements describe the motion
    of the step just simulated, so a noiseless filter reproduces the true pose exactly. Covariance:
    ``P <- G P G^T + (F K) R (F K)^T + diag(ekf_process_noise) dt``, G = F (I - K H). This is the
@@ -53,7 +53,8 @@ omega, gyro bias); random-walk velocity model. Each step:
 The filter's measurement variances come from the same parameters as the simulated sensors (the
 filter is told the step's slip intensity), so ``params.scaled(0)`` gives an exact filter. The EKF
 tuning (``ekf_process_noise``, ``ekf_initial_cov``, ``ekf_wheel_var``) is not scaled. ``ekf_mean`` and
-``ekf_cov`` after a step are the posterior mean moved to the end of the step, with its covariance.
+``ekf_cov`` after a step are the posterior moved to the end of the step (the covariance includes the
+step's process noise, i.e. it is the next step's prior).
 
 DEFAULTS (seed_facts Sec. 5, except the gyro -- see TUNING)
 * Wheels: noise 1 % per sample + 0.005 rad/s; radius error 0.2 % per wheel; track error 0.5 %; slip
@@ -103,7 +104,6 @@ N_NOISE_STEP = 8  # standard normals per robot drawn by every step_estimator cal
 _R_FLOOR = 1e-10  # measurement-variance floor of the EKF
 _P_FLOOR = 1e-12  # initial bias-variance floor of the EKF
 _TWO_PI = 2.0 * np.pi
-# adjugate of a flattened 3x3 matrix: adj = s[A] * s[B] - s[C] * s[D]
 # adjugate of a flattened 3x3 matrix s: adj = s[I0] * s[I2] - s[I1] * s[I3] (rows of this table)
 _ADJ_INDEX = np.array(
     [
@@ -552,10 +552,13 @@ def step_estimator(
     fk_t = gain_t @ ft  # (F K)^T
     g_t = ft
     g_t[:, 3:, :] -= fk_t
-    g = np.ascontiguousarray(np.swapaxes(g_t, -1, -2))  # batched matmul is slow on transposed operands
-    fk = np.ascontiguousarray(np.swapaxes(fk_t, -1, -2))
+    g = np.swapaxes(g_t, -1, -2)
+    fk = np.swapaxes(fk_t, -1, -2)
+    if m > _BIG_BATCH:  # batched matmul is several times slower with a transposed operand
+        g = np.ascontiguousarray(g)
+        fk = np.ascontiguousarray(fk)
     p = g @ p @ g_t + fk @ rp @ fk_t
-    p_sym = np.add(p, np.swapaxes(p, -1, -2), out=g)  # g is no longer needed
+    p_sym = p + np.swapaxes(p, -1, -2)
     p_sym *= 0.5
     p_sym += c["q_dt"]
     p_sym = p_sym.reshape(state.ekf_cov.shape)

@@ -249,12 +249,13 @@ def test_each_call_draws_the_same_number_of_normals() -> None:
     assert [d.shape for d in rng.draws] == [(4, 3, od.N_NOISE_INIT)] + [(4, 3, od.N_NOISE_STEP)] * 3
 
 
-@pytest.mark.parametrize("use_accel", [False, True])
-def test_batched_worlds_equal_single_world_runs(use_accel: bool) -> None:
+@pytest.mark.parametrize(("use_accel", "b"), [(False, 4), (True, 4), (False, 30)])
+def test_batched_worlds_equal_single_world_runs(use_accel: bool, b: int) -> None:
+    """Each world of a batch equals a B = 1 run fed the same draws (b = 30: the large-batch path)."""
     params = od.OdometryParams(
         np.array([0.0625, 0.08, 0.1]), np.array([0.445, 0.3, 0.5]), np.array([0, 1, 2]), ekf_use_accel=use_accel
     )
-    b, n, steps = 4, 3, 60
+    n, steps = 3, 60
     cmd_rng = np.random.default_rng(9)
     cmds = cmd_rng.uniform(-0.5, 0.5, (steps, b, n, 2))
     start = cmd_rng.uniform(-1, 1, (b, n, 3))
@@ -263,7 +264,7 @@ def test_batched_worlds_equal_single_world_runs(use_accel: bool) -> None:
     assert states[-1].ekf_cov.shape == (b, n, 6, 6)
     for f in fields(od.EstimatorState):
         assert getattr(states[-1], f.name).shape[:2] == (b, n), f.name
-    for w in range(b):
+    for w in sorted({0, 1, b // 2, b - 1}):
         _, single = drive(params, cmds[:, w : w + 1], 1, ReplayRng(rec.draws, slice(w, w + 1)), start=start[w : w + 1])
         for f in fields(od.EstimatorState):
             np.testing.assert_allclose(

@@ -6,12 +6,12 @@ description: >-
   fusion of wheel odometry and IMU.
 units: m
 dt: 0.05
-max_cycles: 3200
+max_cycles: 3928           # 196.4 s at 0.25 m/s along the 45.7 m planned path
 collision: count
 communication: true
 arena: {x_min: -20.0, x_max: 20.0, y_min: -20.0, y_max: 20.0, walls: true}
 robots:
-  leader: {model: mir200, start: [0.0, 0.0], start_heading_deg: 0.0}
+  leader: {model: mir200, start: [-10.0, 9.0], start_heading_deg: 0.0}
   followers:
     - {model: mir200}
     - {model: mir200}
@@ -20,7 +20,7 @@ formation: {shape: recker4}
 task:
   leader_policy: trajectory-leader
   follower_policy: cartesian
-  trajectory: {type: circle, radius: 7.2575, speed: 0.3, laps: 1.0}
+  trajectory: {type: planned, map: recker_hall, speed: 0.25}   # A* on a hall map + smoothing (planning.py)
   end_with_trajectory: true
 sonar: {cone_width_deg: 30.0, n_rays: 3, firing_mode: all}
 odometry:
