@@ -32,7 +32,7 @@ def run(scenario: str = "fujimori2018_large_obstacle", policy: str | None = None
     log = result.log
     env = formation_env.parallel_env(scenario, **overrides)
     env.reset(seed=seed)
-    markers = [(int(round(t / log.dt)), text.split(":")[0], "*") for t, _agent, text in log.events]
+    markers = [(int(round(t / log.dt)), f"{agent}: {text.split(': ')[-1]}", "*") for t, agent, text in log.events]
     paths["plot"] = str(plot_trajectories(log.true_pose[..., :2], log.agents, out / "trajectories.png",
                                           estimated_xy=log.est_pose[..., :2], view=env.render_view(),
                                           markers=markers, title=f"{scenario} (seed {seed})"))

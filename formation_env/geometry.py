@@ -58,10 +58,10 @@ FAR = 1.0e6
 _BIG = 1.0e30  # penalty that pushes invalid ray hits far beyond any range
 _TYPES = ("circle", "ellipse", "polygon", "segment", "box")
 _BOX_TYPE = 4
-_CHUNK_ELEMENTS = 1 << 16  # ray-shape pairs per chunk (keeps temporaries in L2 cache)
 _FLOAT32_MIN_PAIRS = 1 << 17  # "auto" precision switches to float32 above this many ray-shape pairs
 _NEWTON_ITERATIONS = 10
-_SCRATCH_MIN_PAIRS = 1 << 14  # problems this large reuse per-thread scratch buffers
+_SOA_MIN_PAIRS = 1 << 15  # ray-shape pairs from which the chunked large-batch kernel is used
+_SOA_CHUNK_ELEMENTS = 1 << 17  # ray-shape pairs per chunk of the large-batch kernel
 
 
 def _fail(field: str, value: object, constraint: str) -> ConfigError:
@@ -398,23 +398,32 @@ def cast_rays(origins: np.ndarray, angles: np.ndarray, max_range: np.ndarray, sc
     if not np.all(rmax > 0):
         raise _fail("max_range", max_range, "must be > 0")
     o = origins[..., 0] + 1j * origins[..., 1]
-    d = np.exp(1j * angles)[None]
-    dist, cos_inc, robot = _trace(o, d, rmax, scene, boxes, include_robots, True, precision)
+    dist, cos_inc, robot = _trace(o, np.exp(1j * angles), _ONE_RAY, rmax, scene, boxes, include_robots, True,
+                                  precision)
     return RayHits(dist, cos_inc, robot)
 
 
-def _trace(o: np.ndarray, d: np.ndarray, rmax: np.ndarray | None, scene: Scene, boxes: np.ndarray,
-           include_robots: bool, details: bool,
-           precision: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Shared ray kernel (complex numbers x + iy for points and directions).
+_ONE_RAY = np.ones(1, dtype=np.complex128)
 
-    o: (B, N, G) complex origins; d: (Rr, B, N, G) complex unit directions (Rr rays share each
-    origin). Returns the nearest distance over the Rr rays of each origin, (B, N, G), inf where
-    nothing is hit within rmax[n] (rmax None: no cut-off, misses are inf or > 1e20); with
+
+def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarray | None, scene: Scene,
+           boxes: np.ndarray, include_robots: bool, details: bool,
+           precision: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Shared ray kernel.
+
+    o: (B, N, G) complex origins x + iy; bore: (B, N, G) complex unit directions; ray_rot: (Rr,)
+    unit complex rotations: the Rr rays of origin (b, n, g) point along ray_rot * bore[b, n, g]
+    (Rr rays share each origin, e.g. the rays of a sonar cone). Returns the nearest distance over the Rr rays of each origin, (B, N, G), inf
+    where nothing is hit within rmax[n] (rmax None: no cut-off, misses are inf or > 1e20); with
     ``details`` also |cos incidence| and the robot index of that hit. For Rr == 1 this is simply
     the per-ray result.
+
+    Small problems run in one pass with complex arithmetic (few NumPy calls); large ones
+    (>= _SOA_MIN_PAIRS ray-shape pairs) run in chunks of worlds with separate x/y arrays, the
+    world axis innermost and reused scratch buffers (long contiguous SIMD loops), on a thread pool.
     """
-    rr, b, n, g = d.shape
+    b, n, g = bore.shape
+    rr = ray_rot.shape[0]
     kinds = (scene.circles.shape[1], scene.ellipses.shape[1], scene.polygons.shape[1] * scene.polygons.shape[2],
              scene.segments.shape[1], n if include_robots and n > 1 else 0)
     per_world = rr * n * g * (sum(kinds) or 1)
@@ -422,37 +431,19 @@ def _trace(o: np.ndarray, d: np.ndarray, rmax: np.ndarray | None, scene: Scene, 
         dtype = np.float32 if per_world * b >= _FLOAT32_MIN_PAIRS else np.float64
     else:
         dtype = _pick_dtype(precision, 0)
-    cdtype = np.complex64 if dtype is np.float32 else np.complex128
-    prep = scene._prep_cache.get(dtype) or scene._prepared(dtype)
-    box_prep = _box_prep(boxes, dtype) if kinds[_BOX_TYPE] else None
-    chunk = max(1, _CHUNK_ELEMENTS // per_world)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        if chunk >= b:
+        if per_world * b >= _SOA_MIN_PAIRS:
+            dist, cos_inc, robot = _trace_soa(o, bore, ray_rot, scene, boxes, kinds, details, dtype, per_world)
+        else:
+            cdtype = np.complex64 if dtype is np.float32 else np.complex128
+            prep = scene._prep_cache.get(dtype) or scene._prepared(dtype)
+            box_prep = _box_prep(boxes, dtype) if kinds[_BOX_TYPE] else None
+            d = bore[None] if rr == 1 else ray_rot[:, None, None, None] * bore
             if o.dtype != cdtype:
                 o, d = o.astype(cdtype), d.astype(cdtype)
-            dist, cos_inc, robot = _trace_chunk(o, d, prep, box_prep, kinds, details,
-                                                _Scratch(per_world * b >= _SCRATCH_MIN_PAIRS))
+            dist, cos_inc, robot = _trace_chunk(o, d, prep, box_prep, kinds, details)
             if dist.dtype != np.float64:
                 dist = dist.astype(np.float64)
-        else:
-            dist = np.empty((b, n, g), dtype=np.float64)
-            cos_inc = np.empty((b, n, g), dtype=np.float64) if details else None
-            robot = np.empty((b, n, g), dtype=np.int64) if details else None
-
-            def work(b0: int) -> None:
-                sl = slice(b0, min(b, b0 + chunk))
-                cprep = {k: (v[:, :, sl] if k.startswith("p_") else v[:, sl]) for k, v in prep.items()
-                         if v.ndim >= 4}
-                cbox = None if box_prep is None else {k: v[:, sl] for k, v in box_prep.items()}
-                with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                    res = _trace_chunk(o[sl].astype(cdtype), d[:, sl].astype(cdtype), cprep, cbox, kinds, details,
-                                       _Scratch(True))
-                dist[sl] = res[0]
-                if details:
-                    cos_inc[sl] = res[1]
-                    robot[sl] = res[2]
-
-            _run_chunks(work, range(0, b, chunk))
     if rmax is not None:
         miss = ~(dist <= rmax[:, None])
         if details:
@@ -462,6 +453,279 @@ def _trace(o: np.ndarray, d: np.ndarray, rmax: np.ndarray | None, scene: Scene, 
         else:
             np.copyto(dist, np.inf, where=miss)
     return dist, cos_inc, robot
+
+
+def _soa_prep(scene: Scene, dtype: type) -> dict[str, np.ndarray]:
+    """Scene parameters for the large-batch kernel: float arrays (K, B) [polygons (Kp, V, B)], world axis last."""
+    cache = scene._prep_cache
+    key = ("soa", dtype)
+    if key in cache:
+        return cache[key]
+    c, e, s = scene.circles, scene.ellipses, scene.segments
+    ca, sa = np.cos(e[..., 4]), np.sin(e[..., 4])
+    small = scene._prepared(np.float64)
+    p = {
+        "cx": c[..., 0], "cy": c[..., 1], "cr2": c[..., 2] ** 2,
+        "ex": e[..., 0], "ey": e[..., 1], "eca": ca / e[..., 2], "esa": sa / e[..., 2], "ecb": ca / e[..., 3],
+        "esb": sa / e[..., 3],
+        "x0": s[..., 0], "y0": s[..., 1], "x1": s[..., 2], "y1": s[..., 3],
+    }
+    out = {k: np.ascontiguousarray(v.T, dtype=dtype) for k, v in p.items()}
+    tr = (1, 2, 0)  # (B, Kp, V) -> (Kp, V, B)
+    out["pvx"] = np.ascontiguousarray(scene.polygons[..., 0].transpose(tr), dtype=dtype)
+    out["pvy"] = np.ascontiguousarray(scene.polygons[..., 1].transpose(tr), dtype=dtype)
+    out["pnx"] = np.ascontiguousarray(small["p_inx"].transpose(tr), dtype=dtype)
+    out["pny"] = np.ascontiguousarray(small["p_iny"].transpose(tr), dtype=dtype)
+    cache[key] = out
+    return out
+
+
+def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scene, boxes: np.ndarray,
+               kinds: tuple[int, ...], details: bool, dtype: type,
+               per_world: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Large-batch ray kernel (see :func:`_trace`); results in the (B, N, G) layout."""
+    b, n, g = bore.shape
+    ox = np.ascontiguousarray(o.real.transpose(1, 2, 0), dtype=dtype)  # (N, G, B)
+    oy = np.ascontiguousarray(o.imag.transpose(1, 2, 0), dtype=dtype)
+    bx = np.ascontiguousarray(bore.real.transpose(1, 2, 0), dtype=dtype)
+    by = np.ascontiguousarray(bore.imag.transpose(1, 2, 0), dtype=dtype)
+    rc = ray_rot.real.astype(dtype)[:, None, None, None]
+    rs = ray_rot.imag.astype(dtype)[:, None, None, None]
+    dx = rc * bx - rs * by  # (Rr, N, G, B) ray directions
+    dy = rc * by + rs * bx
+    prep = _soa_prep(scene, dtype)
+    bx = {}
+    if kinds[_BOX_TYPE]:
+        th = boxes[..., 2].T
+        own = np.where(np.eye(n, dtype=bool), _BIG, 0.0)[:, :, None, None]  # (Nbox, N, 1, 1)
+        hl, hw = boxes[..., 3].T[:, None, None, :], boxes[..., 4].T[:, None, None, :]  # (Nbox, 1, 1, B)
+        bx = {"x": boxes[..., 0].T, "y": boxes[..., 1].T, "c": np.cos(th), "s": np.sin(th),
+              "lu": own - hl, "hu": own + hl, "lw": own - hw, "hw": own + hw}
+        bx = {k: np.ascontiguousarray(v, dtype=dtype) for k, v in bx.items()}
+    chunk = max(1, min(b, _SOA_CHUNK_ELEMENTS // per_world))
+    dist = np.empty((n, g, b), dtype=dtype)
+    wins: list[tuple[int, dict[str, np.ndarray]]] = []
+
+    def work(b0: int) -> None:
+        sl = slice(b0, min(b, b0 + chunk))
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            res = _soa_chunk(ox[..., sl], oy[..., sl], dx[..., sl], dy[..., sl], prep, bx, sl, kinds, details)
+        dist[..., sl] = res[0]
+        if details:
+            wins.append((b0, res[1]))
+
+    _run_chunks(work, range(0, b, chunk))
+    t = dist.transpose(2, 0, 1).astype(np.float64)
+    if not details:
+        return t, None, None
+    # nearest hits' incidence and robot index, on the small-kernel layout of the parameters
+    wins.sort(key=lambda w: w[0])
+    win = {k: np.concatenate([w[1][k] for w in wins], axis=-1).transpose(2, 0, 1) for k in wins[0][1]}
+    ds = ray_rot[win["ray"]] * bore  # (B, N, G) direction of the nearest hit's ray
+    h = o + np.where(np.isfinite(t), t, 0.0) * ds
+    small = scene._prepared(np.float64)
+    box_small = _box_prep(boxes, np.float64) if kinds[_BOX_TYPE] else None
+    bidx = np.arange(b)[:, None, None]
+    cos_inc = np.ones(t.shape, dtype=np.float64)
+    robot = np.full(t.shape, -1, dtype=np.int64)
+    for ti in range(5):
+        sel = win["type"] == ti
+        if not kinds[ti] or not np.any(sel):
+            continue
+        k = win[f"k{ti}"]
+        np.copyto(cos_inc, _incidence(ti, k, bidx, h, ds, small, box_small), where=sel)
+        if ti == _BOX_TYPE:
+            robot[sel] = k[sel]
+    cos_inc[~(t > 0)] = 1.0
+    return t, cos_inc, robot
+
+
+def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, prep: dict[str, np.ndarray],
+               bx: dict[str, np.ndarray], sl: slice, kinds: tuple[int, ...],
+               details: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """One chunk of the large kernel: ox, oy (N, G, Bc); dx, dy (Rr, N, G, Bc), world axis innermost.
+
+    Same per-type formulas as :func:`_trace_chunk`, written with separate x/y arrays. Returns the
+    nearest distance (N, G, Bc) and, with ``details``, the winner's ray, type and per-type shape
+    index arrays (N, G, Bc).
+    """
+    ft = ox.dtype
+    big, nbig, zero = ft.type(_BIG), ft.type(-_BIG), ft.type(0.0)
+    rr, n, g, bc = dx.shape
+    S = _Scratch()  # noqa: N806
+    dxe, dye = dx[None], dy[None]  # (1, Rr, N, G, Bc)
+
+    def o4(name: str) -> np.ndarray:  # (K, B) -> (K, 1, 1, Bc)
+        return prep[name][:, None, None, sl]
+
+    def r5(name: str) -> np.ndarray:  # (K, B) -> (K, 1, 1, 1, Bc)
+        return prep[name][:, None, None, None, sl]
+
+    values: list[np.ndarray | None] = [None] * 5
+    if kinds[0]:  # circles
+        so, sr = (kinds[0], n, g, bc), (kinds[0], rr, n, g, bc)
+        wx = np.subtract(o4("cx"), ox, out=S("C0", so, ft))
+        wy = np.subtract(o4("cy"), oy, out=S("C1", so, ft))
+        cc = np.multiply(wx, wx, out=S("C2", so, ft))
+        tmp = np.multiply(wy, wy, out=S("C3", so, ft))
+        np.add(cc, tmp, out=cc)
+        np.subtract(cc, o4("cr2"), out=cc)
+        outside = np.greater(cc, zero, out=S("C4", so, np.dtype(bool)))[:, None]
+        bp = np.multiply(wx[:, None], dxe, out=S("C5", sr, ft))
+        t = np.multiply(wy[:, None], dye, out=S("C6", sr, ft))
+        np.add(bp, t, out=bp)  # (c - o) . d
+        np.multiply(bp, bp, out=t)
+        np.subtract(t, cc[:, None], out=t)
+        np.sqrt(t, out=t)
+        np.subtract(bp, t, out=t)
+        np.multiply(t, nbig, out=bp)
+        np.maximum(t, bp, out=t)
+        values[0] = np.multiply(t, outside, out=t)
+
+    if kinds[1]:  # ellipses in their unit-circle frames
+        so, sr = (kinds[1], n, g, bc), (kinds[1], rr, n, g, bc)
+        rx = np.subtract(o4("ex"), ox, out=S("E0", so, ft))
+        ry = np.subtract(o4("ey"), oy, out=S("E1", so, ft))
+        px = np.multiply(o4("eca"), rx, out=S("E2", so, ft))
+        tmp = np.multiply(o4("esa"), ry, out=S("E3", so, ft))
+        np.add(px, tmp, out=px)
+        py = np.multiply(o4("ecb"), ry, out=ry)
+        np.multiply(o4("esb"), rx, out=tmp)
+        np.subtract(py, tmp, out=py)
+        cq = np.multiply(px, px, out=rx)
+        np.multiply(py, py, out=tmp)
+        np.add(cq, tmp, out=cq)
+        np.subtract(cq, ft.type(1.0), out=cq)
+        outside = np.greater(cq, zero, out=S("E4", so, np.dtype(bool)))[:, None]
+        qx = np.multiply(r5("eca"), dxe, out=S("E5", sr, ft))
+        t = np.multiply(r5("esa"), dye, out=S("E6", sr, ft))
+        np.add(qx, t, out=qx)
+        qy = np.multiply(r5("ecb"), dye, out=S("E7", sr, ft))
+        np.multiply(r5("esb"), dxe, out=t)
+        np.subtract(qy, t, out=qy)
+        aq = np.multiply(qx, qx, out=S("E8", sr, ft))
+        np.multiply(qy, qy, out=t)
+        np.add(aq, t, out=aq)
+        np.multiply(qx, px[:, None], out=qx)
+        np.multiply(qy, py[:, None], out=qy)
+        bq = np.add(qx, qy, out=qx)
+        np.multiply(aq, cq[:, None], out=qy)
+        np.multiply(bq, bq, out=t)
+        np.subtract(t, qy, out=t)
+        np.sqrt(t, out=t)
+        np.subtract(bq, t, out=t)
+        np.divide(t, aq, out=t)
+        np.multiply(t, nbig, out=qy)
+        np.maximum(t, qy, out=t)
+        values[1] = np.multiply(t, outside, out=t)
+
+    if kinds[2]:  # convex polygons, half-plane clipping with unit inward normals
+        kp, v = prep["pnx"].shape[:2]
+        so, sp = (kp, v, n, g, bc), (kp, v, rr, n, g, bc)
+        nx, ny = prep["pnx"][:, :, None, None, sl], prep["pny"][:, :, None, None, sl]  # (Kp, V, 1, 1, Bc)
+        num = np.subtract(prep["pvx"][:, :, None, None, sl], ox, out=S("P0", so, ft))
+        np.multiply(num, nx, out=num)
+        tmp = np.subtract(prep["pvy"][:, :, None, None, sl], oy, out=S("P1", so, ft))
+        np.multiply(tmp, ny, out=tmp)
+        np.add(num, tmp, out=num)  # n . (v - o)
+        den = np.multiply(nx[:, :, None], dxe[None], out=S("P2", sp, ft))
+        rt = np.multiply(ny[:, :, None], dye[None], out=S("P3", sp, ft))
+        np.add(den, rt, out=den)  # n . d
+        np.divide(num[:, :, None], den, out=rt)
+        sg = np.copysign(big, den, out=den)
+        lo = np.minimum(rt, sg, out=S("P4", sp, ft))
+        np.maximum(rt, sg, out=rt)
+        sr = (kp, rr, n, g, bc)
+        t = np.fmax.reduce(lo, axis=1, initial=-np.inf, out=S("P5", sr, ft))
+        t_exit = np.fmin.reduce(rt, axis=1, initial=np.inf, out=S("P6", sr, ft))
+        np.maximum(t, zero, out=t)
+        np.subtract(t, t_exit, out=t_exit)
+        np.multiply(t_exit, big, out=t_exit)
+        values[2] = np.maximum(t, t_exit, out=t)
+
+    if kinds[3]:  # segments
+        so, sr = (kinds[3], n, g, bc), (kinds[3], rr, n, g, bc)
+        w0x = np.subtract(o4("x0"), ox, out=S("S0", so, ft))
+        w0y = np.subtract(o4("y0"), oy, out=S("S1", so, ft))
+        w1x = np.subtract(o4("x1"), ox, out=S("S2", so, ft))
+        w1y = np.subtract(o4("y1"), oy, out=S("S3", so, ft))
+        tnum = np.multiply(w0x, w1y, out=S("S4", so, ft))
+        tmp = np.multiply(w0y, w1x, out=S("S5", so, ft))
+        np.subtract(tnum, tmp, out=tnum)  # (p0 - o) x (p1 - o)
+        c0 = np.multiply(w0x[:, None], dye, out=S("S6", sr, ft))
+        t = np.multiply(w0y[:, None], dxe, out=S("S7", sr, ft))
+        np.subtract(c0, t, out=c0)  # (p0 - o) x d
+        c1 = np.multiply(w1x[:, None], dye, out=S("S8", sr, ft))
+        np.multiply(w1y[:, None], dxe, out=t)
+        np.subtract(c1, t, out=c1)
+        np.subtract(c0, c1, out=t)
+        np.divide(tnum[:, None], t, out=t)
+        np.multiply(c0, c1, out=c0)
+        np.multiply(c0, big, out=c0)
+        np.multiply(t, nbig, out=c1)
+        np.maximum(t, c1, out=t)
+        values[3] = np.maximum(t, c0, out=t)
+
+    if kinds[4]:  # other robots' boxes, slab test in each box frame
+        so, sr = (kinds[4], n, g, bc), (kinds[4], rr, n, g, bc)
+        c, s = bx["c"][:, None, None, sl], bx["s"][:, None, None, sl]  # (Nbox, 1, 1, Bc)
+        rx = np.subtract(ox, bx["x"][:, None, None, sl], out=S("B0", so, ft))
+        ry = np.subtract(oy, bx["y"][:, None, None, sl], out=S("B1", so, ft))
+        u = np.multiply(c, rx, out=S("B2", so, ft))
+        tmp = np.multiply(s, ry, out=S("B3", so, ft))
+        np.add(u, tmp, out=u)
+        w = np.multiply(c, ry, out=ry)
+        np.multiply(s, rx, out=tmp)
+        np.subtract(w, tmp, out=w)
+        # slab bounds - o in the box frame; +BIG for the ray's own robot, whose box is never hit
+        lu = np.subtract(bx["lu"][..., sl], u, out=S("B4", so, ft))
+        hu = np.subtract(bx["hu"][..., sl], u, out=u)
+        lw = np.subtract(bx["lw"][..., sl], w, out=rx)
+        hw = np.subtract(bx["hw"][..., sl], w, out=w)
+        c5, s5 = c[:, None], s[:, None]
+        du = np.multiply(c5, dxe, out=S("B5", sr, ft))
+        t = np.multiply(s5, dye, out=S("B6", sr, ft))
+        np.add(du, t, out=du)
+        dw = np.multiply(c5, dye, out=S("B7", sr, ft))
+        np.multiply(s5, dxe, out=t)
+        np.subtract(dw, t, out=dw)
+        np.reciprocal(du, out=du)
+        np.reciprocal(dw, out=dw)
+        a1 = np.multiply(lu[:, None], du, out=S("B8", sr, ft))
+        np.multiply(hu[:, None], du, out=du)  # a2
+        b1 = np.multiply(lw[:, None], dw, out=S("B9", sr, ft))
+        np.multiply(hw[:, None], dw, out=dw)  # b2
+        np.fmin(a1, du, out=t)  # entry along u
+        np.fmax(a1, du, out=du)  # exit along u
+        np.fmin(b1, dw, out=a1)  # entry along w
+        np.fmax(b1, dw, out=dw)  # exit along w
+        np.fmax(t, a1, out=t)  # entry
+        np.fmin(du, dw, out=du)  # exit
+        np.maximum(t, zero, out=t)
+        np.subtract(t, du, out=du)
+        np.multiply(du, big, out=du)
+        values[4] = np.maximum(t, du, out=t)
+
+    present = [i for i in range(5) if values[i] is not None]
+    if not present:
+        return np.full((n, g, bc), np.inf, dtype=ft), {}
+    mins = [np.fmin.reduce(values[i], axis=0, initial=np.inf, out=S(f"M{i}", dx.shape, ft)) for i in present]
+    if not details:
+        best = mins[0]
+        for m in mins[1:]:
+            np.minimum(best, m, out=best)
+        return best.min(axis=0), {}
+    stacked = np.stack(mins)  # (T, Rr, N, G, Bc)
+    type_pos = np.argmin(stacked, axis=0)
+    per_ray = np.take_along_axis(stacked, type_pos[None], axis=0)[0]
+    ray = np.argmin(per_ray, axis=0)
+    t = np.take_along_axis(per_ray, ray[None], axis=0)[0]
+    win = {"ray": ray, "type": np.asarray(present)[np.take_along_axis(type_pos, ray[None], axis=0)[0]]}
+    for ti in present:
+        vals = values[ti]
+        vk = np.take_along_axis(vals, np.broadcast_to(ray[None, None], (vals.shape[0], 1) + ray.shape), axis=1)[:, 0]
+        win[f"k{ti}"] = np.argmin(np.where(np.isnan(vk), np.inf, vk), axis=0)
+    return t, win
 
 
 _OWN_CACHE: dict[tuple[int, type], np.ndarray] = {}
@@ -541,35 +805,32 @@ def _pairs(z: np.ndarray) -> np.ndarray:
 
 
 class _Scratch:
-    """Reusable work arrays of the ray kernel, one store per thread.
+    """Reusable work arrays of the large-batch kernel, one store per thread.
 
-    Fresh large temporaries cost NumPy a page-faulting allocation each time; reusing buffers keyed
-    by name (re-allocated only when the shape changes) makes the big-batch kernel several times
-    faster. Disabled (returns None, so NumPy allocates) for small problems.
+    A fresh large temporary costs NumPy a page-faulting allocation; reusing buffers keyed by
+    (name, shape, dtype) keeps the chunk loop in warm memory. The store is cleared when it grows
+    past a few hundred arrays (many different batch sizes).
     """
 
     _local = threading.local()
 
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
-        if enabled:
-            store = getattr(self._local, "store", None)
-            if store is None:
-                store = self._local.store = {}
-            self.store: dict[str, np.ndarray] = store
+    def __init__(self) -> None:
+        store = getattr(self._local, "store", None)
+        if store is None or len(store) > 400:
+            store = self._local.store = {}
+        self.store: dict[tuple, np.ndarray] = store
 
-    def __call__(self, name: str, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray | None:
-        if not self.enabled:
-            return None
-        a = self.store.get(name)
-        if a is None or a.shape != shape or a.dtype != dtype:
-            a = self.store[name] = np.empty(shape, dtype)
+    def __call__(self, name: str, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+        key = (name, shape, dtype)
+        a = self.store.get(key)
+        if a is None:
+            a = self.store[key] = np.empty(shape, dtype)
         return a
 
 
 def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box: dict[str, np.ndarray] | None,
-                 kinds: tuple[int, ...], details: bool,
-                 S: _Scratch) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:  # noqa: N803
+                 kinds: tuple[int, ...],
+                 details: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Nearest hits for one chunk of worlds: origins o (Bc, N, G), directions d (Rr, Bc, N, G).
 
     ``prep`` and ``box`` hold the chunk's shape parameters. Each shape type yields V
@@ -584,34 +845,32 @@ def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box:
     values: list[np.ndarray | None] = [None] * 5
 
     if kinds[0]:  # circles: |o + t d - c|^2 = r^2; wc = conj(c - o)
-        sr = (kinds[0], rr, bc, n, g)
         wc = prep["c_cc"] - np.conj(o)
         cc = (wc * np.conj(wc)).real - prep["c_r2"]
         outside = (cc > 0).astype(ft)[:, None]
-        bp = np.multiply(wc[:, None], de, out=S("c_q", sr, ct)).real  # (c - o) . d
-        t = np.multiply(bp, bp, out=S("c_t", sr, ft))
+        bp = np.multiply(wc[:, None], de).real  # (c - o) . d
+        t = np.multiply(bp, bp)
         np.subtract(t, cc[:, None], out=t)
         np.sqrt(t, out=t)
         np.subtract(bp, t, out=t)
-        u = np.multiply(t, nbig, out=S("c_u", sr, ft))
+        u = np.multiply(t, nbig)
         np.maximum(t, u, out=t)
         values[0] = np.multiply(t, outside, out=t)
 
     if kinds[1]:  # ellipses, exact, in the unit-circle frame of each ellipse
-        sr = (kinds[1], rr, bc, n, g)
         crot, inv = prep["e_crot"], prep["e_inv"]  # (K, Bc, 1, 1), (K, Bc, 1, 1, 2)
         pu = (_pairs((prep["e_c"] - o) * crot) * inv).view(ct)[..., 0]  # (c - o) in the unit frame
         pc = np.conj(pu)
         cq = ((pu * pc).real - 1)[:, None]
         outside = (cq > 0).astype(ft)
-        qu = np.multiply(de, crot[:, None], out=S("e_q", sr, ct))  # direction in the unit frame:
+        qu = np.multiply(de, crot[:, None])  # direction in the unit frame:
         qp = _pairs(qu)
         np.multiply(qp, inv[:, None], out=qp)
-        aq = np.multiply(qu.real, qu.real, out=S("e_a", sr, ft))
-        t = np.multiply(qu.imag, qu.imag, out=S("e_t", sr, ft))
+        aq = np.multiply(qu.real, qu.real)
+        t = np.multiply(qu.imag, qu.imag)
         np.add(aq, t, out=aq)
-        bq = np.multiply(pc[:, None], qu, out=S("e_b", sr, ct)).real
-        u = np.multiply(aq, cq, out=S("e_u", sr, ft))
+        bq = np.multiply(pc[:, None], qu).real
+        u = np.multiply(aq, cq)
         np.multiply(bq, bq, out=t)
         np.subtract(t, u, out=t)
         np.sqrt(t, out=t)
@@ -623,51 +882,47 @@ def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box:
 
     if kinds[2]:  # convex polygons: half-plane clipping with unit inward normals n (cn = conj(n))
         cn = prep["p_cn"]  # (Kp, V, Bc, 1, 1)
-        sp = cn.shape[:2] + (rr, bc, n, g)
         num = ((prep["p_v"] - o) * cn).real[:, :, None]  # n . (v - o)
-        den = np.multiply(cn[:, :, None], de[None], out=S("p_q", sp, ct)).real  # n . d
-        rt = np.divide(num, den, out=S("p_r", sp, ft))
-        sg = np.copysign(big, den, out=S("p_s", sp, ft))
-        lo = np.minimum(rt, sg, out=S("p_l", sp, ft))
+        den = np.multiply(cn[:, :, None], de[None]).real  # n . d
+        rt = np.divide(num, den)
+        sg = np.copysign(big, den)
+        lo = np.minimum(rt, sg)
         np.maximum(rt, sg, out=rt)
-        sr = (sp[0],) + sp[2:]
-        t = np.fmax.reduce(lo, axis=1, initial=-np.inf, out=S("p_t", sr, ft))
-        t_exit = np.fmin.reduce(rt, axis=1, initial=np.inf, out=S("p_x", sr, ft))
+        t = np.fmax.reduce(lo, axis=1, initial=-np.inf)
+        t_exit = np.fmin.reduce(rt, axis=1, initial=np.inf)
         np.maximum(t, zero, out=t)
         np.subtract(t, t_exit, out=t_exit)
         np.multiply(t_exit, big, out=t_exit)
         values[2] = np.maximum(t, t_exit, out=t)
 
     if kinds[3]:  # segments p0 -> p1
-        sr = (kinds[3], rr, bc, n, g)
         oc = np.conj(o)
         cw0 = prep["s_cp0"] - oc  # conj(p0 - o)
         cw1 = prep["s_cp1"] - oc
         tnum = (cw0 * np.conj(cw1)).imag[:, None]  # (p0 - o) x (p1 - o)
-        c0 = np.multiply(cw0[:, None], de, out=S("s_q0", sr, ct)).imag  # (p0 - o) x d
-        c1 = np.multiply(cw1[:, None], de, out=S("s_q1", sr, ct)).imag
-        t = np.subtract(c0, c1, out=S("s_t", sr, ft))
+        c0 = np.multiply(cw0[:, None], de).imag  # (p0 - o) x d
+        c1 = np.multiply(cw1[:, None], de).imag
+        t = np.subtract(c0, c1)
         np.divide(tnum, t, out=t)
-        u = np.multiply(t, nbig, out=S("s_u", sr, ft))
+        u = np.multiply(t, nbig)
         np.maximum(t, u, out=t)
         np.multiply(c0, c1, out=u)
         np.multiply(u, big, out=u)
         values[3] = np.maximum(t, u, out=t)
 
     if kinds[4]:  # other robots' boxes: slab test in each box frame
-        sr = (kinds[4], rr, bc, n, g)
         crot = box["crot"]  # (N, Bc, 1, 1)
         rel = _pairs((o - box["c"]) * crot)  # (N, Bc, N, G, 2) ray start in each box frame
         lo, hi = box["lo"] - rel, box["hi"] - rel  # slab bounds; +BIG for the ray's own robot: never hit
-        q = np.multiply(de, crot[:, None], out=S("b_q", sr, ct))
+        q = np.multiply(de, crot[:, None])
         a2 = _pairs(q)
         np.reciprocal(a2, out=a2)
-        a1 = np.multiply(lo[:, None], a2, out=S("b_a", sr + (2,), ft))
+        a1 = np.multiply(lo[:, None], a2)
         np.multiply(hi[:, None], a2, out=a2)
-        tmin = np.fmin(a1, a2, out=S("b_m", sr + (2,), ft))
+        tmin = np.fmin(a1, a2)
         np.fmax(a1, a2, out=a2)
-        t = np.fmax(tmin[..., 0], tmin[..., 1], out=S("b_t", sr, ft))
-        t_exit = np.fmin(a2[..., 0], a2[..., 1], out=S("b_x", sr, ft))
+        t = np.fmax(tmin[..., 0], tmin[..., 1])
+        t_exit = np.fmin(a2[..., 0], a2[..., 1])
         np.maximum(t, zero, out=t)
         np.subtract(t, t_exit, out=t_exit)
         np.multiply(t_exit, big, out=t_exit)
@@ -677,7 +932,7 @@ def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box:
     if not present:
         inf = np.full(o.shape, np.inf)
         return inf, (np.ones_like(inf) if details else None), (np.full(inf.shape, -1) if details else None)
-    mins = [np.fmin.reduce(values[i], axis=0, initial=np.inf, out=S(f"min{i}", d.shape, ft))
+    mins = [np.fmin.reduce(values[i], axis=0, initial=np.inf)
             for i in present]  # each (Rr, Bc, N, G)
     if not details:
         best = mins[0]

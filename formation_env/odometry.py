@@ -67,22 +67,24 @@ DEFAULTS (seed_facts Sec. 5, except the gyro -- see TUNING)
   (the start pose is known), 1 for v and omega, gyro_bias_std^2 for the bias.
 
 TUNING (MiR200: r = 0.0625 m, b = 0.445208 m, dt = 0.05 s, 45.6 m paths; position error, mean over
-16 worlds x 3 robots = 48 independently drawn robots, seed 1)
-================================  ===========================  ===========================
-path                              odometry final / max [m]     EKF final / max [m]
-================================  ===========================  ===========================
-circle R 7.26 m, 0.3 m/s (3040)   1.41 / 1.46                  0.064 / 0.071
-Lissajous A 3 m, w 0.055 (3634)   0.71 / 0.74                  0.038 / 0.043
-================================  ===========================  ===========================
-Odometry error at 1/4, 1/2 and all of the circle: 0.26, 0.85 and 1.41 m (EKF: 0.017, 0.039,
-0.064 m). The drift *between* two robots, |e1 - e2|, is 8.4 cm on the circle and 4.6 cm on the
-Lissajous (paper: 78 mm); for odometry it is 2.1 m and 0.9 m. The odometry drift is mostly the
-differential wheel-radius error (0.33 m without it). The EKF drift comes from the gyro noise, the
-residual bias and the gyro/wheel weighting. Without the gyro noise it is 2.6 cm; without the bias,
-4.7 cm; with ``ekf_wheel_var = (0, 1e3)`` (MiR style, heading from the gyro alone), 4.1 cm.
-The proposal's ~0.005 rad/s/sqrt(Hz) gyro is not used: with it the EKF drifts 1.2 m, almost as far as
-odometry. A residual bias of 1e-4 rad/s gives 0.35 m. An uncalibrated bias (1e-3 or more) is learned
-against the wheels and brings the wheels' heading drift with it, 1.3 m.
+independently drawn robots: "seed 1" = 16 worlds x 3 robots with seed 1, "seeds 2-6" = 5 seeds x 8 worlds
+x 3 robots)
+================================  ==========================  ==========================
+path (steps)                      odometry final / max [m]    EKF final / max [m]
+================================  ==========================  ==========================
+circle R 7.26 m, 0.3 m/s (3040)   1.41 / 1.46 (seeds 2-6:     0.064 / 0.071 (seeds 2-6:
+                                  1.86 / 1.91)                0.068 / 0.079)
+Lissajous A 3 m, w 0.055 (3634)   0.71 / 0.74 (0.84 / 0.88)   0.038 / 0.043 (0.039 / 0.045)
+================================  ==========================  ==========================
+Seed 1, circle unless stated otherwise: odometry error at 1/4, 1/2 and all of the path: 0.26, 0.85
+and 1.41 m (EKF: 0.017, 0.039, 0.064 m). The drift *between* two robots, |e1 - e2|, is 8.4 cm on the
+circle and 4.6 cm on the Lissajous (paper: 78 mm); for odometry it is 2.1 m and 0.9 m. The odometry
+drift is mostly the differential wheel-radius error (0.33 m without it). The EKF drift comes from the
+gyro noise, the residual bias and the gyro/wheel weighting. Without the gyro noise it is 2.6 cm;
+without the bias, 4.7 cm; with ``ekf_wheel_var = (0, 1e3)`` (MiR style, heading from the gyro alone),
+4.1 cm. The proposal's ~0.005 rad/s/sqrt(Hz) gyro is not used: with it the EKF drifts 1.2 m, almost
+as far as odometry. A residual bias of 1e-4 rad/s gives 0.35 m. An uncalibrated bias (1e-3 or more)
+is learned against the wheels and brings the wheels' heading drift with it, 1.3 m.
 
 Units: metres, radians, seconds throughout.
 """
@@ -300,16 +302,20 @@ class OdometryParams:
         ft0 = np.eye(K_STATE)  # transposed arc Jacobian without the heading-dependent entries
         ft0[4, 2] = dt
         var_g = self.gyro_noise_std**2 / dt
-        imu_map = np.zeros((5, 3))  # (v, omega, dv, domega, bias) -> (omega + bias, dv/dt, 0)
-        imu_map[1, 0] = imu_map[4, 0] = 1.0
+        imu_map = np.zeros((6, 3))  # (v, omega, dv, domega, bias, v omega) -> (omega + bias, dv/dt, v omega)
+        imu_map[1, 0] = imu_map[4, 0] = imu_map[5, 2] = 1.0
         imu_map[2, 1] = 1.0 / dt
-        # (r_left, r_right) @ r_map = flattened m2 diag(r) m2^T
-        r_map = np.einsum("nai,nbi->niab", m2, m2).reshape(n, 2, 9)
-        # constant part of cov(z'): gyro, and the extra wheel (v, omega) variances of ekf_wheel_var
+        # (r_left, r_right) @ r_wheels = flattened m2 diag(r) m2^T; the track term adds to both wheels
+        r_wheels = np.einsum("nai,nbi->niab", m2, m2).reshape(n, 2, 9)
+        r_map = np.concatenate((r_wheels, r_wheels.sum(axis=1, keepdims=True)), axis=1)  # (n, 3, 9)
+        q_map = np.array([[1.0, 0.0, -1.0], [0.0, 1.0, 1.0]])
+        q_map[:, 2] *= self.track_error_std / np.sqrt(2.0)
+        # constant part of cov(z'): encoder noise floor, gyro, the extra variances of ekf_wheel_var
         wv, ww = self.ekf_wheel_var
-        r_const = np.array([[wv, 0.0, 0.0], [0.0, ww, -ww], [0.0, -ww, ww + var_g + _R_FLOOR]])
-        # slip_std * slip intensity = min(|(v, omega, dv, domega, bias)| @ slip, slip_std)
-        slip = np.array([0.0, 1.0 / self.slip_omega_ref, 1.0 / self.slip_accel_ref, 1.0 / self.slip_alpha_ref, 0.0])
+        r_const = np.array([[wv, 0.0, 0.0], [0.0, ww, -ww], [0.0, -ww, ww + var_g + _R_FLOOR]]).reshape(1, 9)
+        r_const = r_const + (self.wheel_noise_abs**2 + _R_FLOOR) * r_wheels.sum(axis=1, keepdims=True)  # (n,1,9)
+        # slip_std * slip intensity = min(|(v, omega, dv, domega, bias, v omega)| @ slip, slip_std)
+        slip = np.array([0.0, 1.0 / self.slip_omega_ref, 1.0 / self.slip_accel_ref, 1.0 / self.slip_alpha_ref, 0, 0])
         slip[2:4] /= dt
         slip *= self.slip_std
         c = {
@@ -323,14 +329,15 @@ class OdometryParams:
             ),
             "slip": slip,
             "imu_map": imu_map,
-            "r_wheel": self.wheel_noise_abs**2 + _R_FLOOR,
-            "track_sd": self.track_error_std / np.sqrt(2.0),
-            "r_const": r_const.reshape(1, 9),
+            "q_map": q_map,
+            "q_mask": np.array([1.0, 1.0, 0.0]),
+            "q_one": np.array([0.0, 0.0, 1.0]),
+            "r_const": r_const,
             "r_map": r_map,
             "r_ay": self.accel_noise_std**2 + _R_FLOOR,
             "eye": np.eye(K_STATE),
             "off2": np.array([0.0, -0.5 * np.pi]),  # cos(m + off2) = cos m, sin m
-            "perp": np.array([-1.0, 1.0]),
+            "perp": np.array([[-1.0, 1.0], [-0.5 * dt, 0.5 * dt]]),
             "gt": (self.pose_source == 0)[:, None],
             "robots": np.arange(n),
             "src_index": self.pose_source.copy(),
@@ -492,7 +499,8 @@ def step_estimator(
 
     # --- encoders: true wheel speeds, slip + noise
     bias = state.gyro_bias + sn[..., 4]
-    ud = np.concatenate((u, u - prev_true_velocity, bias[..., None]), axis=-1)  # v, w, dv, dw, bias
+    vw = u[..., 0:1] * u[..., 1:2]
+    ud = np.concatenate((u, u - prev_true_velocity, bias[..., None], vw), axis=-1)  # v, w, dv, dw, bias, vw
     kappa = np.minimum(np.abs(ud) @ c["slip"], params.slip_std)  # slip_std * slip intensity
     s2 = kappa * kappa + params.wheel_noise_rel**2  # relative wheel-speed variance this step
     phi = (u[..., None, :] @ state.wheel_map)[..., 0, :]
@@ -500,7 +508,6 @@ def step_estimator(
 
     # --- IMU: (omega + bias, dv/dt, v omega) + noise
     imu = ud @ c["imu_map"] + sn[..., 5:8]
-    imu[..., 2] += u[..., 0] * u[..., 1]
 
     # --- EKF update. The measurements (phi_left, phi_right, gyro) with independent noise are mapped
     # to z' = (wheel v, wheel omega, gyro - wheel omega), so that H = [e_v, e_omega, e_bias] and the
@@ -511,10 +518,13 @@ def step_estimator(
     zp = (phi[..., None, :] @ c["m2_t"])[..., 0, :]
     zp[..., 2] += imu[..., 0]
     y = zp - x[..., 3:]
-    # wheel variances: white noise + slip + stand-ins for the systematic radius and track errors
-    dphi = (phi[..., 1] - phi[..., 0]) * c["track_sd"]
-    r_w = (s2 + params.radius_error_std**2)[..., None] * (phi * phi) + (dphi * dphi + c["r_wheel"])[..., None]
-    rp = ((r_w[..., None, :] @ c["r_map"]) + c["r_const"]).reshape(m, 3, 3)  # M diag(r) M^T + const
+    # R' = M diag(r_left, r_right, r_gyro) M^T; wheel variance r_i = (s^2 + radius_error_std^2) phi_i^2
+    # + (track_error_std (phi_r - phi_l))^2 / 2 + wheel_noise_abs^2 (white noise, slip, stand-ins for the
+    # systematic radius and track errors); q = (phi_l^2, phi_r^2, (track_error_std (phi_r - phi_l))^2 / 2)
+    q = phi @ c["q_map"]
+    q *= q
+    q *= (s2 + params.radius_error_std**2)[..., None] * c["q_mask"] + c["q_one"]
+    rp = ((q[..., None, :] @ c["r_map"]) + c["r_const"]).reshape(m, 3, 3)
     s = p[:, 3:, 3:] + rp
     sf = s.reshape(m, 9)
     t = sf[:, _ADJ_INDEX]
@@ -536,8 +546,9 @@ def step_estimator(
     dist = vel2[..., 0] * dtch
     mid = pose2[..., 2] + half
     cs = np.cos(mid[..., None] + c["off2"])  # cos, sin of the mid heading
+    step = dist[..., None] * cs  # (dx, dy)
     new2 = np.empty_like(pose2)
-    new2[..., 0:2] = pose2[..., 0:2] + dist[..., None] * cs
+    new2[..., 0:2] = pose2[..., 0:2] + step
     new2[..., 2] = (mid + half + np.pi) % _TWO_PI - np.pi
     xn = np.concatenate((new2[..., 1, :], x[..., 3:]), axis=-1)
     new2.flags.writeable = False  # odom_pose and estimate may be views of it
@@ -546,9 +557,8 @@ def step_estimator(
     # G = F (I - K H); F is the arc Jacobian at the updated mean (built transposed, all contiguous).
     ft = np.empty(p.shape)
     ft[:] = c["ft0"]
-    ft[:, 2, 0:2] = (dist[..., 1, None] * cs[..., 1, ::-1]).reshape(m, 2) * c["perp"]  # d (-sin, cos)
+    ft[:, 2::2, 0:2] = (step[..., 1, None, ::-1] * c["perp"]).reshape(m, 2, 2)  # (1, dt/2) d (-sin, cos)
     ft[:, 3, 0:2] = (dtch[..., 1, None] * cs[..., 1, :]).reshape(m, 2)  # dt chord (cos, sin)
-    ft[:, 4, 0:2] = (0.5 * dt) * ft[:, 2, 0:2]
     fk_t = gain_t @ ft  # (F K)^T
     g_t = ft
     g_t[:, 3:, :] -= fk_t

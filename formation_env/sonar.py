@@ -178,7 +178,7 @@ class SonarParams:
         return {
             "mount": self.mount_xy[..., 0] + 1j * self.mount_xy[..., 1],
             "mount_rot": np.exp(1j * self.mount_angle),
-            "ray_rot": np.exp(1j * off)[:, None, None, None],
+            "ray_rot": np.exp(1j * off),
             "rank": rank, "count": np.maximum(self.valid.sum(axis=1), 1)[None, :, None],
             "rmin": self.range_min[:, None], "rmax": self.range_max[:, None],
             "cos_crit": np.cos(self.dropout_critical_angle),
@@ -292,9 +292,9 @@ def sense(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scen
     u = rng.random(shape)
     rot = np.exp(1j * poses[..., 2:3])  # (B, N, 1)
     o = (poses[..., 0:1] + 1j * poses[..., 1:2]) + rot * d["mount"]  # transducer positions (B, N, S)
-    dirs = d["ray_rot"] * (rot * d["mount_rot"])  # (Rr, B, N, S) unit ray directions
+    bore = rot * d["mount_rot"]  # boresight directions (B, N, S); the cone's rays are ray_rot * bore
     dropout = params.dropout_probability > 0.0
-    t, cos_inc, _ = _trace(o, dirs, None, scene, boxes, True, dropout, params.precision)
+    t, cos_inc, _ = _trace(o, bore, d["ray_rot"], None, scene, boxes, True, dropout, params.precision)
     rmin, rmax = d["rmin"], d["rmax"]
     echo = t <= rmax  # else no echo: range_max
     r = np.minimum(t, rmax)

@@ -303,8 +303,12 @@ def reference_rays(origins, angles, max_range, scene, boxes, include_robots=True
     return out
 
 
+@pytest.mark.parametrize("kernel", ["small", "large"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_cast_rays_equals_reference_loop(seed: int) -> None:
+def test_cast_rays_equals_reference_loop(seed: int, kernel: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    if kernel == "large":  # the chunked large-batch kernel, used from ~3e4 ray-shape pairs on
+        monkeypatch.setattr(G, "_SOA_MIN_PAIRS", 0)
+        monkeypatch.setattr(G, "_SOA_CHUNK_ELEMENTS", 2000)
     rng = np.random.default_rng(seed)
     scene, poses, boxes = random_world(rng)
     origins = poses[:, :, None, :2] + rng.normal(0, 0.1, (3, 3, 40, 2))
@@ -336,11 +340,15 @@ def test_cast_rays_equals_reference_loop(seed: int) -> None:
 def test_chunked_and_threaded_path_equals_single_pass(monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(7)
     scene, poses, boxes = random_world(rng, batch=6)
-    origins = poses[:, :, None, :2] + rng.normal(0, 0.1, (6, 3, 16, 2))
+    origins = poses[:, :, None, :2] + rng.normal(0, 0.1, (3 * 2, 3, 16, 2))
     angles = rng.uniform(-np.pi, np.pi, (6, 3, 16))
     max_range = np.full(3, 6.0)
+    small = cast_rays(origins, angles, max_range, scene, boxes, precision="float64")
+    monkeypatch.setattr(G, "_SOA_MIN_PAIRS", 0)  # large-batch kernel in one chunk ...
     single = cast_rays(origins, angles, max_range, scene, boxes, precision="float64")
-    monkeypatch.setattr(G, "_CHUNK_ELEMENTS", 1)  # one world per chunk
+    np.testing.assert_allclose(single.distance, small.distance, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(single.hit_robot, small.hit_robot)
+    monkeypatch.setattr(G, "_SOA_CHUNK_ELEMENTS", 1)  # ... and with one world per chunk
     for threads in (1, 2):
         G.set_num_threads(threads)
         try:

@@ -138,21 +138,9 @@ def test_noiseless_ekf_follows_changing_commands(use_accel: bool) -> None:
 
 
 def test_systematic_errors_alone_give_closed_form_wheel_velocity() -> None:
-    params = mir_params(2, source=1, radius_error_std=0.01, track_error_std=0.02)
-    params = od.OdometryParams(
-        params.wheel_radius,
-        params.track_width,
-        params.pose_source,
-        radius_error_std=0.01,
-        track_error_std=0.02,
-        wheel_noise_rel=0.0,
-        wheel_noise_abs=0.0,
-        slip_std=0.0,
-        gyro_noise_std=0.0,
-        gyro_bias_std=0.0,
-        gyro_bias_walk=0.0,
-        accel_noise_std=0.0,
-    )
+    quiet = {name: 0.0 for name in od._NOISE_FIELDS}
+    quiet.update(radius_error_std=0.01, track_error_std=0.02)
+    params = mir_params(2, source=1, **quiet)
     rng = np.random.default_rng(2)
     state = od.init_estimator(params, np.zeros((3, 2, 3)), rng)
     u = rng.uniform(-0.5, 0.5, (3, 2, 2))

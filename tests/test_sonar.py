@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from formation_env import geometry
 from formation_env.errors import ConfigError
 from formation_env.geometry import Scene, arena_segments, body_boxes
 from formation_env.sonar import (
@@ -262,7 +263,12 @@ def random_setup(seed: int, batch: int = 3, n: int = 3):
         {"noise_model": "cubic", "firing_mode": "sequential", "dropout_probability": 0.3, "n_rays": 3},
     ],
 )
-def test_sense_equals_reference_loop(kw: dict) -> None:
+@pytest.mark.parametrize("kernel", ["small", "large"])
+def test_sense_equals_reference_loop(kw: dict, kernel: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    if kernel == "large":  # the chunked large-batch ray kernel, on 2 threads
+        monkeypatch.setattr(geometry, "_SOA_MIN_PAIRS", 0)
+        monkeypatch.setattr(geometry, "_SOA_CHUNK_ELEMENTS", 1)
+        monkeypatch.setattr(geometry, "_NUM_THREADS", 2)
     params = pioneer_mix(**kw)
     for seed in range(3):
         scene, poses = random_setup(seed)

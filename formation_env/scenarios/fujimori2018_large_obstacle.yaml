@@ -25,7 +25,7 @@ robots:
     - {model: pioneer1, v_max: 0.2, omega_max: 6.0}    # F2: d = 600 mm, gamma = -30 deg
 formation: {shape: fujimori_triangle}
 task:
-  leader_policy: goal-seeker
+  leader_policy: navigator-leader
   follower_policy: navigator
   goal: [6.0, 0.0]
   goal_tolerance: 0.15
