@@ -30,6 +30,10 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
 ``normalize_reward`` wrap in ``VecNormalize(norm_obs=False, norm_reward=True)`` (returns in logs
                     and evaluations stay raw)
 ``algo_kwargs``     keyword arguments of the SB3 algorithm (``policy_kwargs`` included)
+``policy_features`` ``none`` (plain MLP on the observation) or ``formation``
+                    (:class:`formation_env.wrappers.FormationFeaturesExtractor`: a parameter-free
+                    layer that appends the own-frame target error and feed-forward velocity
+                    computed from the observation's leader and reference blocks)
 ``eval``            ``every_steps``, ``seeds`` (held out), ``overrides`` (evaluation-only scenario
                     overrides, e.g. the real task when training on a variant)
 ``checkpoint_every`` steps between checkpoints (0: none)
@@ -84,6 +88,7 @@ DEFAULTS: dict[str, Any] = {
     "normalize_reward": True,
     "check_nan": False,
     "algo_kwargs": {},
+    "policy_features": "none",
     "eval": {"every_steps": 0, "seeds": [1000], "overrides": {}},
     "checkpoint_every": 0,
     "wall_budget_s": 0,
@@ -142,6 +147,8 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         raise ConfigError(f"unknown config.eval key(s) {bad}; valid: ['every_steps', 'overrides', 'seeds']")
     if not isinstance(ev["seeds"], list) or not all(isinstance(s, int) and s >= 0 for s in ev["seeds"]):
         raise ConfigError(f"config.eval.seeds must be a list of integers >= 0, got {ev['seeds']!r}")
+    if cfg["policy_features"] not in ("none", "formation"):
+        raise ConfigError(f"config.policy_features must be 'none' or 'formation', got {cfg['policy_features']!r}")
     if cfg["view"] == "supersuit" and cfg["learning_agents"] != "all":
         raise ConfigError("config.view 'supersuit' trains every agent: set learning_agents: all")
     if cfg["view"] == "follower" and not (isinstance(cfg["learning_agents"], str)
@@ -205,8 +212,13 @@ def build_train_env(cfg: Mapping[str, Any], seed: int) -> Any:
 def build_model(cfg: Mapping[str, Any], env: Any, seed: int, log_dir: str | None) -> Any:
     from stable_baselines3 import PPO, SAC
 
+    from formation_env.wrappers import formation_policy_kwargs
+
     cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
     kwargs = copy.deepcopy(dict(cfg["algo_kwargs"]))
+    if cfg["policy_features"] == "formation":
+        scenario, ov = eval_scenario(cfg)
+        kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), **formation_policy_kwargs(scenario, **ov)}
     return cls("MlpPolicy", env, seed=seed, device="cpu", tensorboard_log=log_dir, verbose=0, **kwargs)
 
 

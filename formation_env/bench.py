@@ -247,6 +247,8 @@ def parse_seeds(text: str | int | Sequence[int], offset: int = 0) -> list[int]:
                 seeds = [int(p) for p in s.split(",") if p.strip() != ""]
             else:
                 raise ValueError(s)
+        except ConfigError:
+            raise
         except ValueError:
             raise ConfigError(
                 f"--seeds must be a count N >= 1, a range A-B or a list A,B,C of integers >= 0; got {s!r}"
@@ -772,6 +774,8 @@ class BenchResult:
 
 def _execute(todo: Sequence[Cell], backend: str, workers: int, address: str | None,
              on_done: Callable[[Cell, dict[str, Any]], None], ray_init: Mapping[str, Any] | None) -> None:
+    if not todo:
+        return
     payloads = {c.key: c.to_dict() for c in todo}
     by_key = {c.key: c for c in todo}
     if backend == "serial" or (backend == "process" and (workers <= 1 or len(todo) <= 1)):
@@ -790,7 +794,13 @@ def _execute(todo: Sequence[Cell], backend: str, workers: int, address: str | No
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for f in done:
-                        on_done(by_key[futures[f]], f.result())
+                        key = futures[f]
+                        try:
+                            rec = f.result()
+                        except Exception as exc:  # noqa: BLE001 - e.g. a worker killed by the OS
+                            rec = {"error": f"worker failed: {type(exc).__name__}: {exc}".replace("\n", " "),
+                                   "key": key}
+                        on_done(by_key[key], rec)
             except BaseException:
                 for f in pending:
                     f.cancel()
@@ -799,15 +809,20 @@ def _execute(todo: Sequence[Cell], backend: str, workers: int, address: str | No
     _execute_ray(todo, payloads, by_key, workers, address, on_done, ray_init)
 
 
-def _execute_ray(todo: Sequence[Cell], payloads: Mapping[str, Any], by_key: Mapping[str, Cell], workers: int,
-                 address: str | None, on_done: Callable[[Cell, dict[str, Any]], None],
-                 ray_init: Mapping[str, Any] | None) -> None:
+def _require_ray() -> Any:
     try:
         import ray
     except ImportError as exc:
         raise DependencyNotInstalled(
             "--backend ray needs Ray: `pip install \"ray[default]\"` (or `pip install formation-env[ray]`)"
         ) from exc
+    return ray
+
+
+def _execute_ray(todo: Sequence[Cell], payloads: Mapping[str, Any], by_key: Mapping[str, Cell], workers: int,
+                 address: str | None, on_done: Callable[[Cell, dict[str, Any]], None],
+                 ray_init: Mapping[str, Any] | None) -> None:
+    ray = _require_ray()
     kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
     if address is None:
         # a local one-node instance: workers import formation_env from this checkout
@@ -873,13 +888,15 @@ def run_bench(out: str | Path, scenarios: Sequence[str], policies: Sequence[str]
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
     require_table_format(table_format)
+    if backend == "ray":
+        _require_ray()
     seed_list = parse_seeds(seeds) if not isinstance(seeds, (list, tuple)) else parse_seeds(list(seeds))
     cells = make_cells(scenarios, policies, seed_list, overrides, leader_policy)
     out = check_output_dir(out)
     cells_dir = out / "cells"
     cells_dir.mkdir(exist_ok=True)
-    _remove_stale_temps(cells_dir)
-    _remove_stale_temps(out)
+    for folder in (cells_dir, out, out / "figures"):
+        _remove_stale_temps(folder)
     manifest = {
         "kind": "bench", "record_version": RECORD_VERSION, "scenarios": list(scenarios), "policies": list(policies),
         "seeds": seed_list, "overrides": dict(overrides or {}), "leader_policy": leader_policy,
@@ -1136,6 +1153,9 @@ def write_bench_figures(records: Sequence[Mapping[str, Any]], folder: str | Path
 # one recorded run
 # ----------------------------------------------------------------------------------------------
 VIDEO_FORMATS = ("gif", "mp4", "none")
+LOG_COLUMNS = ("step", "time", "agent", "x", "y", "theta", "x_est", "y_est", "theta_est", "v", "omega", "reward",
+               "leader", "shape_code")
+"""Leading columns of the per-step log (then ``status_*`` policy status and ``sonar_*`` ranges [m])."""
 
 
 def _jsonable(value: Any) -> Any:
@@ -1213,14 +1233,15 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
     metrics = _jsonable({**result.metrics, "events": [list(e) for e in log.events], "wall_s": round(wall, 3),
                          "policy_label": spec.label, "overrides": ov})
     files["metrics"] = atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
-    files["log"] = write_table(log.to_records(), out / f"log.{table_format}", table_format)
+    files["log"] = write_table(log.to_records(), out / f"log.{table_format}", table_format, LOG_COLUMNS)
     from formation_env.pettingzoo_env import FormationParallelEnv
 
     env = FormationParallelEnv(cfg)
     env.reset(seed=seed)
     view = env.render_view()
     env.close()
-    markers = [(min(int(round(t / log.dt)), len(log.time) - 1), text.split(":")[0], "*") for t, _a, text in log.events]
+    markers = [(min(int(round(t / log.dt)), len(log.time) - 1), f"{text.split(':')[0]} ({agent}, t = {t:.1f} s)", "*")
+               for t, agent, text in log.events]
     files["trajectories"] = plot_trajectories(log.true_pose[..., :2], log.agents, out / "trajectories.png",
                                               estimated_xy=log.est_pose[..., :2], view=view, markers=markers,
                                               title=f"{cfg.name} · {spec.label} · seed {seed}")

@@ -158,7 +158,6 @@ class SonarConfig:
     dropout_critical_angle_deg: float = 20.0
     firing_mode: Literal["all", "sequential"] = "sequential"
     fire_interval: float = 0.04
-    see_robots: bool = True
 
 
 @dataclass(frozen=True)

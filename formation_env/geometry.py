@@ -18,9 +18,18 @@ Exactness
       polygons by half-plane clipping), in float64 for small batches and float32 for large ones
       (see :func:`cast_rays`, ``precision``). A ray grazing a flat face exactly along its line
       (zero measure) counts as a miss.
-    * Box clearances are exact for boxes, circles, segments and polygons. Box-vs-ellipse clearance
-      is also exact: face-normal support distances plus a Newton solve of the point-to-ellipse
-      distance for the box corners (monotone, 10 iterations, error < 1e-9 m; no polygonisation).
+    * Box clearances are exact for boxes, circles, segments and polygons (maximum projection gap
+      over the candidate directions: edge normals and vertex-to-vertex directions). Box-vs-ellipse
+      overlap is exact (the box seen in the ellipse's unit-circle frame), the face distances are
+      exact (support points), and the corner-to-ellipse distances use a Newton solve (< 1e-12 m)
+      for large batches or, for at most 256 corner-ellipse pairs, a circumscribed 128-gon that
+      can under-report by at most 3.0e-4 * max(a, b) (0.2 mm for a = 0.65 m).
+
+Performance
+    Small batches run each shape type in a handful of complex-number NumPy calls. From about
+    3e4 ray-shape pairs on, the ray kernel switches to a chunked layout (world axis innermost,
+    float32 by default, reused scratch buffers) and runs the chunks on a small thread pool
+    (:func:`set_num_threads`, or the ``FORMATION_ENV_GEOMETRY_THREADS`` environment variable).
 """
 
 from __future__ import annotations
@@ -178,6 +187,10 @@ class Scene:
 
     # -- cached derived data ---------------------------------------------------------------------
     @cached_property
+    def _obstacles(self) -> _Obstacles:
+        return _Obstacles.of(self)
+
+    @cached_property
     def _prep_cache(self) -> dict[type, dict[str, np.ndarray]]:
         return {}
 
@@ -289,23 +302,21 @@ def body_boxes(poses: np.ndarray, half_length: np.ndarray, half_width: np.ndarra
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 3 or poses.shape[-1] != 3:
         raise _fail("poses", f"array of shape {poses.shape}", "must have shape (B, N, 3)")
-    n = poses.shape[1]
-    sizes = {}
-    for name, val in (("half_length", half_length), ("half_width", half_width), ("center_offset", center_offset)):
-        arr = np.asarray(val, dtype=np.float64)
-        if arr.shape not in ((), (n,)) or not np.all(np.isfinite(arr)):
-            raise _fail(name, val, f"must be a finite scalar or array of shape ({n},)")
-        sizes[name] = arr
-    if np.any(sizes["half_length"] <= 0) or np.any(sizes["half_width"] <= 0):
-        raise _fail("half_length/half_width", (half_length, half_width), "must be > 0")
     out = np.empty(poses.shape[:-1] + (5,), dtype=np.float64)
     th = poses[..., 2]
-    off = sizes["center_offset"]
-    out[..., 0] = poses[..., 0] + off * np.cos(th)
-    out[..., 1] = poses[..., 1] + off * np.sin(th)
+    try:
+        out[..., 3] = half_length
+        out[..., 4] = half_width
+        out[..., 0] = center_offset
+    except ValueError as exc:
+        raise _fail("half_length/half_width/center_offset", (half_length, half_width, center_offset),
+                    f"must be scalars or arrays of shape ({poses.shape[1]},)") from exc
+    if not (out[..., 3:5].min(initial=1.0) > 0 and np.isfinite(out[..., 0]).all()):
+        raise _fail("half_length/half_width/center_offset", (half_length, half_width, center_offset),
+                    "need finite values and half_length, half_width > 0")
+    out[..., 1] = poses[..., 1] + out[..., 0] * np.sin(th)
+    out[..., 0] = poses[..., 0] + out[..., 0] * np.cos(th)
     out[..., 2] = th
-    out[..., 3] = half_length
-    out[..., 4] = half_width
     return out
 
 
@@ -413,10 +424,10 @@ def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarra
 
     o: (B, N, G) complex origins x + iy; bore: (B, N, G) complex unit directions; ray_rot: (Rr,)
     unit complex rotations: the Rr rays of origin (b, n, g) point along ray_rot * bore[b, n, g]
-    (Rr rays share each origin, e.g. the rays of a sonar cone). Returns the nearest distance over the Rr rays of each origin, (B, N, G), inf
-    where nothing is hit within rmax[n] (rmax None: no cut-off, misses are inf or > 1e20); with
-    ``details`` also |cos incidence| and the robot index of that hit. For Rr == 1 this is simply
-    the per-ray result.
+    (Rr rays share each origin, e.g. the rays of a sonar cone). Returns the nearest distance over
+    the Rr rays of each origin, (B, N, G), inf where nothing is hit within rmax[n] (rmax None: no
+    cut-off, misses are inf or > 1e20); with ``details`` also |cos incidence| and the robot index
+    of that hit. For Rr == 1 this is simply the per-ray result.
 
     Small problems run in one pass with complex arithmetic (few NumPy calls); large ones
     (>= _SOA_MIN_PAIRS ray-shape pairs) run in chunks of worlds with separate x/y arrays, the
@@ -487,20 +498,19 @@ def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scen
     b, n, g = bore.shape
     ox = np.ascontiguousarray(o.real.transpose(1, 2, 0), dtype=dtype)  # (N, G, B)
     oy = np.ascontiguousarray(o.imag.transpose(1, 2, 0), dtype=dtype)
-    bx = np.ascontiguousarray(bore.real.transpose(1, 2, 0), dtype=dtype)
-    by = np.ascontiguousarray(bore.imag.transpose(1, 2, 0), dtype=dtype)
+    ux = np.ascontiguousarray(bore.real.transpose(1, 2, 0), dtype=dtype)
+    uy = np.ascontiguousarray(bore.imag.transpose(1, 2, 0), dtype=dtype)
     rc = ray_rot.real.astype(dtype)[:, None, None, None]
     rs = ray_rot.imag.astype(dtype)[:, None, None, None]
-    dx = rc * bx - rs * by  # (Rr, N, G, B) ray directions
-    dy = rc * by + rs * bx
+    dx = rc * ux - rs * uy  # (Rr, N, G, B) ray directions
+    dy = rc * uy + rs * ux
     prep = _soa_prep(scene, dtype)
     bx = {}
     if kinds[_BOX_TYPE]:
-        th = boxes[..., 2].T
-        own = np.where(np.eye(n, dtype=bool), _BIG, 0.0)[:, :, None, None]  # (Nbox, N, 1, 1)
-        hl, hw = boxes[..., 3].T[:, None, None, :], boxes[..., 4].T[:, None, None, :]  # (Nbox, 1, 1, B)
-        bx = {"x": boxes[..., 0].T, "y": boxes[..., 1].T, "c": np.cos(th), "s": np.sin(th),
-              "lu": own - hl, "hu": own + hl, "lw": own - hw, "hw": own + hw}
+        # robot n tests only the N - 1 other boxes: slot m holds robot (n + 1 + m) % N
+        others = (np.arange(n)[None, :] + np.arange(1, n)[:, None]) % n  # (N-1, N)
+        bt = boxes.transpose(2, 1, 0)[:, others][..., None, :]  # (5, N-1, N, 1, B)
+        bx = {"x": bt[0], "y": bt[1], "c": np.cos(bt[2]), "s": np.sin(bt[2]), "hl": bt[3], "hw": bt[4]}
         bx = {k: np.ascontiguousarray(v, dtype=dtype) for k, v in bx.items()}
     chunk = max(1, min(b, _SOA_CHUNK_ELEMENTS // per_world))
     dist = np.empty((n, g, b), dtype=dtype)
@@ -570,7 +580,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         tmp = np.multiply(wy, wy, out=S("C3", so, ft))
         np.add(cc, tmp, out=cc)
         np.subtract(cc, o4("cr2"), out=cc)
-        outside = np.greater(cc, zero, out=S("C4", so, np.dtype(bool)))[:, None]
+        inside_any = not cc.min() > 0  # some ray starts inside a circle
         bp = np.multiply(wx[:, None], dxe, out=S("C5", sr, ft))
         t = np.multiply(wy[:, None], dye, out=S("C6", sr, ft))
         np.add(bp, t, out=bp)  # (c - o) . d
@@ -580,7 +590,9 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.subtract(bp, t, out=t)
         np.multiply(t, nbig, out=bp)
         np.maximum(t, bp, out=t)
-        values[0] = np.multiply(t, outside, out=t)
+        if inside_any:  # such rays hit at distance 0
+            np.multiply(t, np.greater(cc, zero)[:, None], out=t)
+        values[0] = t
 
     if kinds[1]:  # ellipses in their unit-circle frames
         so, sr = (kinds[1], n, g, bc), (kinds[1], rr, n, g, bc)
@@ -596,7 +608,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.multiply(py, py, out=tmp)
         np.add(cq, tmp, out=cq)
         np.subtract(cq, ft.type(1.0), out=cq)
-        outside = np.greater(cq, zero, out=S("E4", so, np.dtype(bool)))[:, None]
+        inside_any = not cq.min() > 0
         qx = np.multiply(r5("eca"), dxe, out=S("E5", sr, ft))
         t = np.multiply(r5("esa"), dye, out=S("E6", sr, ft))
         np.add(qx, t, out=qx)
@@ -617,7 +629,9 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.divide(t, aq, out=t)
         np.multiply(t, nbig, out=qy)
         np.maximum(t, qy, out=t)
-        values[1] = np.multiply(t, outside, out=t)
+        if inside_any:
+            np.multiply(t, np.greater(cq, zero)[:, None], out=t)
+        values[1] = t
 
     if kinds[2]:  # convex polygons, half-plane clipping with unit inward normals
         kp, v = prep["pnx"].shape[:2]
@@ -666,22 +680,22 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.maximum(t, c1, out=t)
         values[3] = np.maximum(t, c0, out=t)
 
-    if kinds[4]:  # other robots' boxes, slab test in each box frame
-        so, sr = (kinds[4], n, g, bc), (kinds[4], rr, n, g, bc)
-        c, s = bx["c"][:, None, None, sl], bx["s"][:, None, None, sl]  # (Nbox, 1, 1, Bc)
-        rx = np.subtract(ox, bx["x"][:, None, None, sl], out=S("B0", so, ft))
-        ry = np.subtract(oy, bx["y"][:, None, None, sl], out=S("B1", so, ft))
+    if kinds[4]:  # the other robots' boxes (slot m: robot (n + 1 + m) % N), slab test in each box frame
+        so, sr = (n - 1, n, g, bc), (n - 1, rr, n, g, bc)
+        c, s = bx["c"][..., sl], bx["s"][..., sl]  # (N-1, N, 1, Bc)
+        rx = np.subtract(ox, bx["x"][..., sl], out=S("B0", so, ft))
+        ry = np.subtract(oy, bx["y"][..., sl], out=S("B1", so, ft))
         u = np.multiply(c, rx, out=S("B2", so, ft))
         tmp = np.multiply(s, ry, out=S("B3", so, ft))
         np.add(u, tmp, out=u)
         w = np.multiply(c, ry, out=ry)
         np.multiply(s, rx, out=tmp)
         np.subtract(w, tmp, out=w)
-        # slab bounds - o in the box frame; +BIG for the ray's own robot, whose box is never hit
-        lu = np.subtract(bx["lu"][..., sl], u, out=S("B4", so, ft))
-        hu = np.subtract(bx["hu"][..., sl], u, out=u)
-        lw = np.subtract(bx["lw"][..., sl], w, out=rx)
-        hw = np.subtract(bx["hw"][..., sl], w, out=w)
+        hl, hw = bx["hl"][..., sl], bx["hw"][..., sl]
+        lu = np.subtract(np.negative(hl), u, out=S("B4", so, ft))  # slab bounds - o, in the box frame
+        hu = np.subtract(hl, u, out=u)
+        lw = np.subtract(np.negative(hw), w, out=rx)
+        hw = np.subtract(hw, w, out=w)
         c5, s5 = c[:, None], s[:, None]
         du = np.multiply(c5, dxe, out=S("B5", sr, ft))
         t = np.multiply(s5, dye, out=S("B6", sr, ft))
@@ -725,6 +739,8 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         vals = values[ti]
         vk = np.take_along_axis(vals, np.broadcast_to(ray[None, None], (vals.shape[0], 1) + ray.shape), axis=1)[:, 0]
         win[f"k{ti}"] = np.argmin(np.where(np.isnan(vk), np.inf, vk), axis=0)
+    if kinds[4]:  # box slot m of robot n is robot (n + 1 + m) % N
+        win["k4"] = (win["k4"] + 1 + np.arange(n)[:, None, None]) % n
     return t, win
 
 
@@ -782,21 +798,22 @@ def _run_chunks(work: Callable[[int], None], starts: range) -> None:
 
 
 def _box_prep(boxes: np.ndarray, dtype: type) -> dict[str, np.ndarray]:
-    """Robot boxes in kernel layout: centre c and conj(rotation) crot (N, B, 1, 1); slab bases lo/hi
-    (N, B, N, 1, 2) = -/+ half-extents, +BIG where the box belongs to the ray's robot (never hit)."""
-    bt = boxes.transpose(1, 0, 2)[:, :, None, None, :]  # (N, B, 1, 1, 5) view
+    """Robot boxes for the small kernel: centre c and conj(rotation) crot (N, B, 1, 1), half-extents
+    ext (N, B, 1, 1, 2), and own (N, 1, N, 1, 2): +BIG on the local x of a robot's own box, which
+    puts the ray start far outside it (the own box is never hit)."""
     n = boxes.shape[1]
     own = _OWN_CACHE.get((n, dtype))
     if own is None:
-        own = np.zeros((n, 1, n, 1, 1), dtype=dtype)
-        own[np.arange(n), 0, np.arange(n)] = _BIG
+        own = np.zeros((n, 1, n, 1, 2), dtype=dtype)
+        own[np.arange(n), 0, np.arange(n), 0, 0] = _BIG
         _OWN_CACHE[(n, dtype)] = own
+    bt = boxes.transpose(1, 0, 2)[:, :, None, None, :]  # (N, B, 1, 1, 5) view
     c = bt[..., 0] + 1j * bt[..., 1]
     crot = np.exp(-1j * bt[..., 2])
     ext = bt[..., 3:5]
     if dtype is np.float32:
         c, crot, ext = c.astype(np.complex64), crot.astype(np.complex64), ext.astype(np.float32)
-    return {"c": c, "crot": crot, "ext": ext, "lo": own - ext, "hi": own + ext}
+    return {"c": c, "crot": crot, "ext": ext, "own": own}
 
 
 def _pairs(z: np.ndarray) -> np.ndarray:
@@ -831,60 +848,68 @@ class _Scratch:
 def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box: dict[str, np.ndarray] | None,
                  kinds: tuple[int, ...],
                  details: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Nearest hits for one chunk of worlds: origins o (Bc, N, G), directions d (Rr, Bc, N, G).
+    """Small-batch kernel: origins o (B, N, G), directions d (Rr, B, N, G), complex x + iy.
 
-    ``prep`` and ``box`` hold the chunk's shape parameters. Each shape type yields V
-    (K, Rr, Bc, N, G): the hit distance; NaN or > 1e20 for a miss; 0 for a ray starting inside a
-    solid shape. Per-ray work is done in place in scratch buffers.
+    Each shape type writes V (K, Rr, B, N, G) into its slice of one array: the hit distance; NaN
+    or > 1e20 for a miss; 0 for a ray starting inside a solid shape.
     """
     ct = o.dtype
     ft = o.real.dtype
     big, nbig, zero = ft.type(_BIG), ft.type(-_BIG), ft.type(0.0)
     rr, bc, n, g = d.shape
-    de = d[None]  # (1, Rr, Bc, N, G)
-    values: list[np.ndarray | None] = [None] * 5
+    de = d[None]  # (1, Rr, B, N, G)
+    counts = (kinds[0], kinds[1], prep["p_cn"].shape[0] if kinds[2] else 0, kinds[3], kinds[4])
+    start = [0]
+    for c in counts:
+        start.append(start[-1] + c)
+    if start[-1] == 0:
+        inf = np.full(o.shape, np.inf)
+        return inf, (np.ones_like(inf) if details else None), (np.full(inf.shape, -1) if details else None)
+    values = np.empty((start[-1], rr, bc, n, g), dtype=ft)
+    part = [values[start[i]:start[i + 1]] for i in range(5)]
+    oc = np.conj(o)
 
     if kinds[0]:  # circles: |o + t d - c|^2 = r^2; wc = conj(c - o)
-        wc = prep["c_cc"] - np.conj(o)
+        wc = prep["c_cc"] - oc
         cc = (wc * np.conj(wc)).real - prep["c_r2"]
-        outside = (cc > 0).astype(ft)[:, None]
-        bp = np.multiply(wc[:, None], de).real  # (c - o) . d
-        t = np.multiply(bp, bp)
+        bp = (wc[:, None] * de).real  # (c - o) . d
+        t = bp * bp
         np.subtract(t, cc[:, None], out=t)
         np.sqrt(t, out=t)
         np.subtract(bp, t, out=t)
-        u = np.multiply(t, nbig)
-        np.maximum(t, u, out=t)
-        values[0] = np.multiply(t, outside, out=t)
+        if cc.min() > 0:
+            np.maximum(t, t * nbig, out=part[0])
+        else:  # rays starting inside a circle hit it at 0
+            np.maximum(t, t * nbig, out=t)
+            np.multiply(t, cc[:, None] > 0, out=part[0])
 
     if kinds[1]:  # ellipses, exact, in the unit-circle frame of each ellipse
-        crot, inv = prep["e_crot"], prep["e_inv"]  # (K, Bc, 1, 1), (K, Bc, 1, 1, 2)
+        crot, inv = prep["e_crot"], prep["e_inv"]  # (K, B, 1, 1), (K, B, 1, 1, 2)
         pu = (_pairs((prep["e_c"] - o) * crot) * inv).view(ct)[..., 0]  # (c - o) in the unit frame
         pc = np.conj(pu)
         cq = ((pu * pc).real - 1)[:, None]
-        outside = (cq > 0).astype(ft)
-        qu = np.multiply(de, crot[:, None])  # direction in the unit frame:
+        qu = de * crot[:, None]  # ray direction in the unit frame
         qp = _pairs(qu)
         np.multiply(qp, inv[:, None], out=qp)
-        aq = np.multiply(qu.real, qu.real)
-        t = np.multiply(qu.imag, qu.imag)
-        np.add(aq, t, out=aq)
-        bq = np.multiply(pc[:, None], qu).real
-        u = np.multiply(aq, cq)
-        np.multiply(bq, bq, out=t)
+        aq = (qu * np.conj(qu)).real
+        bq = (pc[:, None] * qu).real
+        u = aq * cq
+        t = bq * bq
         np.subtract(t, u, out=t)
         np.sqrt(t, out=t)
         np.subtract(bq, t, out=t)
         np.divide(t, aq, out=t)
-        np.multiply(t, nbig, out=u)
-        np.maximum(t, u, out=t)
-        values[1] = np.multiply(t, outside, out=t)
+        if cq.min() > 0:
+            np.maximum(t, t * nbig, out=part[1])
+        else:
+            np.maximum(t, t * nbig, out=t)
+            np.multiply(t, cq > 0, out=part[1])
 
     if kinds[2]:  # convex polygons: half-plane clipping with unit inward normals n (cn = conj(n))
-        cn = prep["p_cn"]  # (Kp, V, Bc, 1, 1)
+        cn = prep["p_cn"]  # (Kp, V, B, 1, 1)
         num = ((prep["p_v"] - o) * cn).real[:, :, None]  # n . (v - o)
-        den = np.multiply(cn[:, :, None], de[None]).real  # n . d
-        rt = np.divide(num, den)
+        den = (cn[:, :, None] * de[None]).real  # n . d
+        rt = num / den
         sg = np.copysign(big, den)
         lo = np.minimum(rt, sg)
         np.maximum(rt, sg, out=rt)
@@ -893,31 +918,30 @@ def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box:
         np.maximum(t, zero, out=t)
         np.subtract(t, t_exit, out=t_exit)
         np.multiply(t_exit, big, out=t_exit)
-        values[2] = np.maximum(t, t_exit, out=t)
+        np.maximum(t, t_exit, out=part[2])
 
     if kinds[3]:  # segments p0 -> p1
-        oc = np.conj(o)
         cw0 = prep["s_cp0"] - oc  # conj(p0 - o)
         cw1 = prep["s_cp1"] - oc
         tnum = (cw0 * np.conj(cw1)).imag[:, None]  # (p0 - o) x (p1 - o)
-        c0 = np.multiply(cw0[:, None], de).imag  # (p0 - o) x d
-        c1 = np.multiply(cw1[:, None], de).imag
-        t = np.subtract(c0, c1)
+        c0 = (cw0[:, None] * de).imag  # (p0 - o) x d
+        c1 = (cw1[:, None] * de).imag
+        t = c0 - c1
         np.divide(tnum, t, out=t)
-        u = np.multiply(t, nbig)
-        np.maximum(t, u, out=t)
-        np.multiply(c0, c1, out=u)
+        np.maximum(t, t * nbig, out=t)
+        u = c0 * c1
         np.multiply(u, big, out=u)
-        values[3] = np.maximum(t, u, out=t)
+        np.maximum(t, u, out=part[3])
 
     if kinds[4]:  # other robots' boxes: slab test in each box frame
-        crot = box["crot"]  # (N, Bc, 1, 1)
-        rel = _pairs((o - box["c"]) * crot)  # (N, Bc, N, G, 2) ray start in each box frame
-        lo, hi = box["lo"] - rel, box["hi"] - rel  # slab bounds; +BIG for the ray's own robot: never hit
-        q = np.multiply(de, crot[:, None])
-        a2 = _pairs(q)
+        crot = box["crot"]  # (N, B, 1, 1)
+        rel = _pairs((o - box["c"]) * crot)  # (N, B, N, G, 2) ray start in each box frame
+        np.add(rel, box["own"], out=rel)  # the ray's own robot: far away, never hit
+        ext = box["ext"]
+        lo, hi = -ext - rel, ext - rel  # slab bounds
+        a2 = _pairs(de * crot[:, None])
         np.reciprocal(a2, out=a2)
-        a1 = np.multiply(lo[:, None], a2)
+        a1 = lo[:, None] * a2
         np.multiply(hi[:, None], a2, out=a2)
         tmin = np.fmin(a1, a2)
         np.fmax(a1, a2, out=a2)
@@ -926,24 +950,17 @@ def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box:
         np.maximum(t, zero, out=t)
         np.subtract(t, t_exit, out=t_exit)
         np.multiply(t_exit, big, out=t_exit)
-        values[4] = np.maximum(t, t_exit, out=t)
+        np.maximum(t, t_exit, out=part[4])
 
-    present = [i for i in range(5) if values[i] is not None]
-    if not present:
-        inf = np.full(o.shape, np.inf)
-        return inf, (np.ones_like(inf) if details else None), (np.full(inf.shape, -1) if details else None)
-    mins = [np.fmin.reduce(values[i], axis=0, initial=np.inf)
-            for i in present]  # each (Rr, Bc, N, G)
     if not details:
-        best = mins[0]
-        for m in mins[1:]:
-            np.minimum(best, m, out=best)
-        return (best[0].copy() if best.shape[0] == 1 else best.min(axis=0)), None, None
+        best = np.fmin.reduce(values, axis=0, initial=np.inf)  # (Rr, B, N, G)
+        return (best[0] if rr == 1 else best.min(axis=0)), None, None
 
-    stacked = np.stack(mins)  # (T, Rr, Bc, N, G)
+    present = [i for i in range(5) if counts[i]]
+    stacked = np.stack([np.fmin.reduce(part[i], axis=0, initial=np.inf) for i in present])  # (T, Rr, B, N, G)
     type_idx = np.argmin(stacked, axis=0)
-    per_ray = np.take_along_axis(stacked, type_idx[None], axis=0)[0]  # (Rr, Bc, N, G)
-    ray_idx = np.argmin(per_ray, axis=0)[None]  # (1, Bc, N, G)
+    per_ray = np.take_along_axis(stacked, type_idx[None], axis=0)[0]  # (Rr, B, N, G)
+    ray_idx = np.argmin(per_ray, axis=0)[None]  # (1, B, N, G)
     t = np.take_along_axis(per_ray, ray_idx, axis=0)[0]
     t_type = np.asarray(present)[np.take_along_axis(type_idx, ray_idx, axis=0)[0]]
     ds = np.take_along_axis(d, ray_idx, axis=0)[0].astype(np.complex128)
@@ -955,9 +972,9 @@ def _trace_chunk(o: np.ndarray, d: np.ndarray, prep: dict[str, np.ndarray], box:
         sel = t_type == ti
         if not np.any(sel):
             continue
-        v = values[ti]
+        v = part[ti]
         vk = np.take_along_axis(v, np.broadcast_to(ray_idx[None], (v.shape[0],) + ray_idx.shape), axis=1)[:, 0]
-        k = np.argmin(np.where(np.isnan(vk), np.inf, vk), axis=0)  # (Bc, N, G)
+        k = np.argmin(np.where(np.isnan(vk), np.inf, vk), axis=0)  # (B, N, G)
         np.copyto(cos_inc, _incidence(ti, k, bidx, h, ds, prep, box), where=sel)
         if ti == _BOX_TYPE:
             robot[sel] = k[sel]
@@ -1152,144 +1169,210 @@ def _point_segment_distance(px: np.ndarray, py: np.ndarray, ax: np.ndarray, ay: 
     return np.hypot(rx - s * ex, ry - s * ey)
 
 
-def point_ellipse_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def point_ellipse_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray,
+                           iterations: int = 12) -> np.ndarray:
     """Distance [m] from points (ellipse frame) to the ellipse x^2/a^2 + y^2/b^2 = 1, for outside points.
 
-    Solves (a x/(s+a^2))^2 + (b y/(s+b^2))^2 = 1 for the Lagrange multiplier s >= 0 by Newton's
-    method started from a lower bound of the root; the function is convex and decreasing, so the
-    iterates increase monotonically to the root. For points inside the ellipse the result is
-    meaningless (callers test inside-ness separately).
+    The closest point is (a^2 x / (s + a^2), b^2 y / (s + b^2)) with s >= 0 the root of
+    N(s) = |(a x / (s + a^2), b y / (s + b^2))| = 1. Newton's method is applied to 1/N(s) - 1, which
+    is nearly linear in s (exactly linear for a circle), from a lower bound of the root. 12
+    iterations reach ~1e-13 m for aspect ratios up to 100 (7 suffice up to 10). For points inside
+    the ellipse the result is meaningless (callers test inside-ness separately).
     """
     ax2, by2 = a * a, b * b
     aa, bb = (a * px) ** 2, (b * py) ** 2
-    s = np.maximum(np.sqrt(aa + bb) - np.maximum(ax2, by2), 0.0)
-    for _ in range(_NEWTON_ITERATIONS):
-        u, v = 1.0 / (s + ax2), 1.0 / (s + by2)
-        f = aa * u * u + bb * v * v - 1.0
-        fp = 2.0 * (aa * u * u * u + bb * v * v * v)
-        s = s + np.maximum(f, 0.0) / np.maximum(fp, 1e-300)
-    x, y = ax2 * px / (s + ax2), by2 * py / (s + by2)
-    return np.hypot(px - x, py - y)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        s = np.maximum(np.sqrt(aa + bb) - np.maximum(ax2, by2), 0.0)
+        for _ in range(iterations):
+            u, v = 1.0 / (s + ax2), 1.0 / (s + by2)
+            p, q = aa * u * u, bb * v * v
+            n2 = p + q
+            nn = np.sqrt(n2)
+            s = np.maximum(s - (1.0 / nn - 1.0) * (n2 * nn) / (p * u + q * v), 0.0)
+        return np.hypot(px - ax2 * px / (s + ax2), py - by2 * py / (s + by2))
 
 
-def _box_params(boxes: np.ndarray) -> tuple[np.ndarray, ...]:
-    th = boxes[..., 2]
-    return boxes[..., 0], boxes[..., 1], np.cos(th), np.sin(th), boxes[..., 3], boxes[..., 4]
+_CORNER_SIGNS = np.array([-1 - 1j, 1 - 1j, 1 + 1j, -1 + 1j])  # box corners CCW: (±hl, ±hw)
+_FACE_DIRS = np.array([1, 1j, -1, -1j])  # box face normals in the body frame: front, left, rear, right
+_ELLIPSE_POLYGON = 128  # vertices of the circumscribed polygon used for few corner-ellipse pairs
+_ELLIPSE_POLYGON_MAX_CORNERS = 256  # more corner-ellipse pairs than this (per chunk): Newton instead
+_CLEARANCE_CHUNK = 1 << 16  # candidate-direction elements per chunk of worlds
+_NEXT4 = np.array([1, 2, 3, 0])
+_FACE_AXIS = np.array([False, True, False, True])[:, None, None, None]  # faces whose normal is the body's y
+_TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _box_vs_boxes(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pairwise distances and overlap flags (B, P) for the P = N(N-1)/2 pairs i < j."""
-    n = boxes.shape[1]
-    iu, ju = np.triu_indices(n, 1)
-    corners = box_corners(boxes)  # (B, N, 4, 2)
-    cx, cy, c, s, hl, hw = _box_params(boxes)
-    # SAT: axes u_i, v_i, u_j, v_j; separation = |n.(cj-ci)| - (r_i(n) + r_j(n))
-    ax = np.stack([c[:, iu], -s[:, iu], c[:, ju], -s[:, ju]], axis=-1)  # (B, P, 4)
-    ay = np.stack([s[:, iu], c[:, iu], s[:, ju], c[:, ju]], axis=-1)
-    dcx, dcy = (cx[:, ju] - cx[:, iu])[..., None], (cy[:, ju] - cy[:, iu])[..., None]
-
-    def radius(k: np.ndarray) -> np.ndarray:
-        return hl[:, k, None] * np.abs(ax * c[:, k, None] + ay * s[:, k, None]) + hw[:, k, None] * np.abs(
-            -ax * s[:, k, None] + ay * c[:, k, None])
-
-    sep = np.abs(ax * dcx + ay * dcy) - radius(iu) - radius(ju)
-    overlap = ~np.any(sep > 0.0, axis=-1)
-    pi = (cx[:, iu, None], cy[:, iu, None], c[:, iu, None], s[:, iu, None], hl[:, iu, None], hw[:, iu, None])
-    pj = (cx[:, ju, None], cy[:, ju, None], c[:, ju, None], s[:, ju, None], hl[:, ju, None], hw[:, ju, None])
-    kx, ky = corners[..., 0], corners[..., 1]
-    d_ij = _point_box_sdf(kx[:, iu], ky[:, iu], *pj).min(axis=-1)
-    d_ji = _point_box_sdf(kx[:, ju], ky[:, ju], *pi).min(axis=-1)
-    dist = np.where(overlap, 0.0, np.maximum(np.minimum(d_ij, d_ji), 0.0))
-    return dist, overlap
+def _triu(n: int) -> tuple[np.ndarray, np.ndarray]:
+    if n not in _TRIU:
+        _TRIU[n] = np.triu_indices(n, 1)
+    return _TRIU[n]
 
 
-def _box_obstacle_distance(boxes: np.ndarray, scene: Scene) -> np.ndarray:
-    """(B, N) minimum distance from each box to the scene's obstacles (0 if overlapping)."""
-    b, n = boxes.shape[:2]
-    best = np.full((b, n), np.inf)
-    cx, cy, c, s, hl, hw = (x[..., None] for x in _box_params(boxes))  # (B, N, 1)
-    corners = box_corners(boxes)  # (B, N, 4, 2)
-    kx, ky = corners[..., 0], corners[..., 1]
+def _lead(a: np.ndarray) -> np.ndarray:
+    """Move the last axis to the front (small per-item axes lead, so reductions over them are fast)."""
+    return np.moveaxis(a, -1, 0)
 
-    if scene.circles.shape[1]:
-        cc = scene.circles[:, None]  # (B, 1, Kc, 3)
-        d = _point_box_sdf(cc[..., 0], cc[..., 1], cx, cy, c, s, hl, hw) - cc[..., 2]
-        best = np.minimum(best, np.maximum(d, 0.0).min(axis=-1))
 
-    if scene.segments.shape[1]:
-        sg = scene.segments[:, None]  # (B, 1, Ks, 4)
-        x0, y0, x1, y1 = sg[..., 0], sg[..., 1], sg[..., 2], sg[..., 3]
-        sx, sy = x1 - x0, y1 - y0
-        # SAT axes: box u, box v, segment normal
-        overlap = np.ones(x0.shape[:1] + (n,) + x0.shape[2:], dtype=bool)
-        for axx, axy in ((c, s), (-s, c), (-sy, sx)):
-            r_box = hl * np.abs(axx * c + axy * s) + hw * np.abs(axy * c - axx * s)
-            pc = axx * cx + axy * cy
-            p0, p1 = axx * x0 + axy * y0, axx * x1 + axy * y1
-            overlap &= ~((np.minimum(p0, p1) > pc + r_box) | (np.maximum(p0, p1) < pc - r_box))
-        d_end = np.minimum(_point_box_sdf(x0, y0, cx, cy, c, s, hl, hw), _point_box_sdf(x1, y1, cx, cy, c, s, hl, hw))
-        d_cor = _point_segment_distance(kx[..., None, :], ky[..., None, :], x0[..., None], y0[..., None],
-                                        sx[..., None], sy[..., None]).min(axis=-1)
-        d = np.where(overlap, 0.0, np.maximum(np.minimum(d_end, d_cor), 0.0))
-        best = np.minimum(best, d.min(axis=-1))
+class _Obstacles:
+    """The scene data used by the clearance code, sliceable along the world axis.
 
-    if scene.polygons.shape[1]:
+    circles (B, 1, Kc, 3), ellipses (B, 1, Ke, 5); segments and polygons as complex vertices and
+    unit edge normals (V, B, 1, K) (segments are 2-vertex polygons; normals 0 on zero-length
+    edges); epoly (V, B, 1, Ke): circumscribed polygons of the ellipses in their own frames.
+    """
+
+    def __init__(self, circles: np.ndarray, ellipses: np.ndarray, seg: tuple[np.ndarray, np.ndarray],
+                 poly: tuple[np.ndarray, np.ndarray], epoly: np.ndarray, iterations: int) -> None:
+        self.circles, self.ellipses, self.seg, self.poly, self.epoly = circles, ellipses, seg, poly, epoly
+        self.epoly_edge = epoly[np.r_[1:epoly.shape[0], 0]] - epoly
+        self.epoly_edge2 = (self.epoly_edge * np.conj(self.epoly_edge)).real
+        self.iterations = iterations
+
+    @staticmethod
+    def of(scene: Scene) -> _Obstacles:
+        sg = scene.segments
+        verts = np.stack([sg[..., 0] + 1j * sg[..., 1], sg[..., 2] + 1j * sg[..., 3]])  # (2, B, Ks)
+        e = verts[1] - verts[0]
+        length = np.abs(e)
+        nrm = np.where(length > 0, -1j * e / np.where(length > 0, length, 1.0), 0.0)
+        seg = (verts[:, :, None], np.stack([nrm, -nrm])[:, :, None])
         prep = scene._prepared(np.float64)
-        vx, vy = scene.polygons[:, None, :, :, 0], scene.polygons[:, None, :, :, 1]  # (B, 1, Kp, V)
-        inx, iny = prep["p_inx"][:, None], prep["p_iny"][:, None]
-        pex, pey = prep["p_ex"][:, None], prep["p_ey"][:, None]
-        c5, s5, cx5, cy5, hl5, hw5 = (x[..., None] for x in (c, s, cx, cy, hl, hw))  # (B, N, 1, 1)
-        # SAT on the box axes: polygon extent vs box extent
-        overlap = np.ones((b, n, scene.polygons.shape[1]), dtype=bool)
-        for axx, axy, h in ((c5, s5, hl5), (-s5, c5, hw5)):
-            proj = axx * (vx - cx5) + axy * (vy - cy5)
-            overlap &= ~((proj.min(axis=-1) > h[..., 0]) | (proj.max(axis=-1) < -h[..., 0]))
-        # SAT on the polygon's edge normals (outward = -inward): box min along inward normal
-        r_box = hl5 * np.abs(inx * c5 + iny * s5) + hw5 * np.abs(iny * c5 - inx * s5)
-        box_in = inx * (cx5 - vx) + iny * (cy5 - vy) + r_box  # max over the box of inward distance
-        overlap &= ~np.any(box_in < 0.0, axis=-1)
-        d_vert = _point_box_sdf(vx, vy, cx5, cy5, c5, s5, hl5, hw5).min(axis=-1)
-        d_cor = _point_segment_distance(kx[:, :, None, :, None], ky[:, :, None, :, None], vx[..., None, :],
-                                        vy[..., None, :], pex[..., None, :], pey[..., None, :])
-        d_cor = d_cor.min(axis=(-1, -2))
-        d = np.where(overlap, 0.0, np.maximum(np.minimum(d_vert, d_cor), 0.0))
-        best = np.minimum(best, d.min(axis=-1))
+        pv = _lead(scene.polygons[..., 0] + 1j * scene.polygons[..., 1])  # (V, B, Kp)
+        poly = (pv[:, :, None], _lead(prep["p_inx"] + 1j * prep["p_iny"])[:, :, None])
+        el = scene.ellipses
+        t = np.linspace(0.0, 2 * np.pi, _ELLIPSE_POLYGON, endpoint=False)[:, None, None, None]
+        k = 1.0 / np.cos(np.pi / _ELLIPSE_POLYGON)
+        epoly = k * (el[None, :, None, :, 2] * np.cos(t) + 1j * el[None, :, None, :, 3] * np.sin(t))
+        iterations = 7
+        if el.shape[1] and float(np.max(el[..., 2:4].max(-1) / el[..., 2:4].min(-1))) > 10.0:
+            iterations = 12  # Newton iterations for point-ellipse distances (see point_ellipse_distance)
+        return _Obstacles(scene.circles[:, None], el[:, None], seg, poly, epoly, iterations)
 
-    if scene.ellipses.shape[1]:
-        e = scene.ellipses[:, None]  # (B, 1, Ke, 5)
-        ecx, ecy, ea, eb = e[..., 0], e[..., 1], e[..., 2], e[..., 3]
-        eco, esi = np.cos(e[..., 4]), np.sin(e[..., 4])
-        # corners in each ellipse's frame (B, N, Ke, 4)
-        rx, ry = kx[:, :, None, :] - ecx[..., None], ky[:, :, None, :] - ecy[..., None]
-        lx = eco[..., None] * rx + esi[..., None] * ry
-        ly = eco[..., None] * ry - esi[..., None] * rx
-        # overlap: in the unit-circle frame the box is a parallelogram; overlap iff its distance to
-        # the origin is <= 1 (0 when the origin is inside it)
-        ux, uy = lx / ea[..., None], ly / eb[..., None]
-        uex, uey = np.roll(ux, -1, axis=-1) - ux, np.roll(uy, -1, axis=-1) - uy
-        origin_inside = np.all(uex * (-uy) - uey * (-ux) >= 0.0, axis=-1)
-        d_unit = _point_segment_distance(0.0, 0.0, ux, uy, uex, uey).min(axis=-1)
-        overlap = origin_inside | (d_unit <= 1.0)
-        d_corner = point_ellipse_distance(lx, ly, ea[..., None], eb[..., None]).min(axis=-1)
-        # faces: outward normal nrm, support point of the ellipse in direction -nrm
-        nfx = np.concatenate([c, -s, -c, s], axis=-1)[:, :, None]  # (B, N, 1, 4) front, left, rear, right
-        nfy = np.concatenate([s, c, -s, -c], axis=-1)[:, :, None]
-        hn = np.concatenate([hl, hw, hl, hw], axis=-1)[:, :, None]
-        ht = np.concatenate([hw, hl, hw, hl], axis=-1)[:, :, None]
-        n1 = nfx * eco[..., None] + nfy * esi[..., None]  # normal in ellipse frame
-        n2 = nfy * eco[..., None] - nfx * esi[..., None]
-        sup = np.sqrt((ea[..., None] * n1) ** 2 + (eb[..., None] * n2) ** 2)
-        # support point y* = c_e - M n / sup, M = R diag(a^2, b^2) R^T
-        m1, m2 = ea[..., None] ** 2 * n1 / sup, eb[..., None] ** 2 * n2 / sup
-        yx = ecx[..., None] - (eco[..., None] * m1 - esi[..., None] * m2)
-        yy = ecy[..., None] - (esi[..., None] * m1 + eco[..., None] * m2)
-        bcx, bcy = cx[..., None], cy[..., None]  # (B, N, 1, 1)
-        gap = nfx * (yx - bcx) + nfy * (yy - bcy) - hn
-        along = np.abs(-nfy * (yx - bcx) + nfx * (yy - bcy))
-        d_face = np.where((gap >= 0.0) & (along <= ht), gap, np.inf).min(axis=-1)
-        d = np.where(overlap, 0.0, np.maximum(np.minimum(d_corner, d_face), 0.0))
-        best = np.minimum(best, d.min(axis=-1))
-    return best
+    def take(self, sl: slice) -> _Obstacles:
+        return _Obstacles(self.circles[sl], self.ellipses[sl], (self.seg[0][:, sl], self.seg[1][:, sl]),
+                          (self.poly[0][:, sl], self.poly[1][:, sl]), self.epoly[:, sl], self.iterations)
+
+
+def _box_frame(boxes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Complex centre c, rotation rot, half-extents hl, hw (B, N) and corners (4, B, N) of boxes."""
+    c = boxes[..., 0] + 1j * boxes[..., 1]
+    rot = np.exp(1j * boxes[..., 2])
+    hl, hw = boxes[..., 3], boxes[..., 4]
+    offs = hl * _CORNER_SIGNS.real[:, None, None] + 1j * (hw * _CORNER_SIGNS.imag[:, None, None])
+    return c, rot, hl, hw, c + rot * offs
+
+
+def _unit(z: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return z / np.abs(z)  # NaN for zero vectors: ignored by the fmax reductions
+
+
+def _box_convex_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndarray, corners: np.ndarray,
+                    verts: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact distance and overlap flag between boxes and convex polygons (segments: 2 vertices).
+
+    Box arrays have a broadcastable shape S (corners (4,) + S); polygon vertices and unit edge
+    normals (0 on padded edges) (V,) + S'. The distance between two convex sets is the largest
+    separation of their projections over all directions, attained at an edge normal of either set
+    (vertex-edge or edge-edge contact) or at the direction between two vertices (vertex-vertex).
+    So the maximum over those candidate directions is exact; the sets overlap iff no edge normal
+    separates them (touching counts as overlap).
+    """
+    shape = np.broadcast_shapes(c.shape, verts.shape[1:])
+    v = verts.shape[0]
+    vv = _unit((verts[None, :] - corners[:, None]).reshape((4 * v,) + shape))
+    cd = np.conj(np.concatenate([np.broadcast_to(np.stack([rot, 1j * rot]), (2,) + shape),
+                                 np.broadcast_to(normals, (v,) + shape), vv]))  # (C,) + shape
+    centre = (cd * c).real
+    z = cd * rot
+    radius = hl * np.abs(z.real) + hw * np.abs(z.imag)
+    pmin = pmax = (cd * verts[0]).real
+    for k in range(1, v):
+        p = (cd * verts[k]).real
+        pmin, pmax = np.minimum(pmin, p), np.maximum(pmax, p)
+    sep = np.maximum(pmin - centre - radius, centre - radius - pmax)
+    overlap = ~np.any(sep[: 2 + v] > 0.0, axis=0)
+    return np.where(overlap, 0.0, np.fmax.reduce(sep, axis=0, initial=0.0)), overlap
+
+
+def _box_box_gap(ci: np.ndarray, roti: np.ndarray, hli: np.ndarray, hwi: np.ndarray, ki: np.ndarray,
+                 cj: np.ndarray, rotj: np.ndarray, hlj: np.ndarray, hwj: np.ndarray,
+                 kj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact distance and overlap of box pairs (same candidate directions as :func:`_box_convex_gap`,
+    with both supports in closed form)."""
+    vv = _unit((kj[None, :] - ki[:, None]).reshape((16,) + ci.shape))
+    cd = np.conj(np.concatenate([np.stack([roti, 1j * roti, rotj, 1j * rotj]), vv]))  # (20,) + shape
+    zi, zj = cd * roti, cd * rotj
+    sep = (np.abs((cd * (cj - ci)).real) - hli * np.abs(zi.real) - hwi * np.abs(zi.imag)
+           - hlj * np.abs(zj.real) - hwj * np.abs(zj.imag))
+    overlap = ~np.any(sep[:4] > 0.0, axis=0)
+    return np.where(overlap, 0.0, np.fmax.reduce(sep, axis=0, initial=0.0)), overlap
+
+
+def _box_ellipse_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndarray, corners: np.ndarray,
+                     obs: _Obstacles) -> np.ndarray:
+    """(B, N, Ke) distances between boxes (B, N) and ellipses, 0 where they overlap."""
+    e = obs.ellipses  # (B, 1, Ke, 5)
+    ce = e[..., 0] + 1j * e[..., 1]
+    erot = np.exp(1j * e[..., 4])
+    ea, eb = e[..., 2], e[..., 3]
+    c3, rot3, hl3, hw3 = c[..., None], rot[..., None], hl[..., None], hw[..., None]  # (B, N, 1)
+    local = (corners[..., None] - ce) * np.conj(erot)  # corners in each ellipse frame (4, B, N, Ke)
+    # overlap: in the unit-circle frame the box is a parallelogram; overlap iff it comes within 1 of
+    # the origin (or contains it)
+    unit = local.real / ea + 1j * (local.imag / eb)
+    edge = unit[_NEXT4] - unit
+    ce_u = np.conj(edge) * -unit
+    inside = np.logical_and.reduce(ce_u.imag >= 0.0, axis=0)
+    s = np.minimum(np.maximum(ce_u.real / np.maximum((edge * np.conj(edge)).real, 1e-300), 0.0), 1.0)
+    near = unit + s * edge
+    overlap = inside | ((near * np.conj(near)).real.min(axis=0) <= 1.0)
+    # faces: support point of the ellipse against each face's outward normal n
+    n = _FACE_DIRS[:, None, None, None] * rot3  # (4, B, N, 1)
+    nl = n * np.conj(erot)  # normal in the ellipse frame
+    sup = np.hypot(ea * nl.real, eb * nl.imag)
+    ystar = ce - erot * ((ea * ea) * nl.real + 1j * (eb * eb) * nl.imag) / sup
+    rel = np.conj(n) * (ystar - c3)
+    hn = np.where(_FACE_AXIS, hw3, hl3)  # (4, B, N, 1) half-extent along each face normal ...
+    ht = np.where(_FACE_AXIS, hl3, hw3)  # ... and along the face
+    gap = rel.real - hn
+    d_face = np.where((gap >= 0.0) & (np.abs(rel.imag) <= ht), gap, np.inf).min(axis=0)
+    # corners: distance to the ellipse
+    if local.size <= _ELLIPSE_POLYGON_MAX_CORNERS:
+        poly, pe, pe2 = obs.epoly[:, None], obs.epoly_edge[:, None], obs.epoly_edge2[:, None]  # (V, 1, B, 1, Ke)
+        w = local[None] - poly
+        s = np.minimum(np.maximum((np.conj(pe) * w).real / pe2, 0.0), 1.0)
+        w -= s * pe
+        d_corner = np.sqrt((w * np.conj(w)).real.min(axis=(0, 1)))
+    else:
+        d_corner = point_ellipse_distance(local.real, local.imag, ea, eb, obs.iterations).min(axis=0)
+    return np.where(overlap, 0.0, np.maximum(np.minimum(d_corner, d_face), 0.0))
+
+
+def _clearance_chunk(boxes: np.ndarray, obs: _Obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Obstacle clearance (B, N) and pair distances / overlaps (B, P) for the pairs i < j."""
+    c, rot, hl, hw, corners = _box_frame(boxes)
+    best = np.full(c.shape, np.inf)
+    c3, rot3, hl3, hw3 = c[..., None], rot[..., None], hl[..., None], hw[..., None]  # (B, N, 1)
+    if obs.circles.shape[2]:
+        cc = obs.circles  # (B, 1, Kc, 3)
+        q = (cc[..., 0] + 1j * cc[..., 1] - c3) * np.conj(rot3)
+        qx, qy = np.abs(q.real) - hl3, np.abs(q.imag) - hw3
+        sdf = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
+        best = np.minimum(best, np.maximum(sdf - cc[..., 2], 0.0).min(axis=-1))
+    for verts, normals in (obs.seg, obs.poly):
+        if verts.shape[-1]:
+            gap = _box_convex_gap(c3, rot3, hl3, hw3, corners[..., None], verts, normals)[0]
+            best = np.minimum(best, gap.min(axis=-1))
+    if obs.ellipses.shape[2]:
+        best = np.minimum(best, _box_ellipse_gap(c, rot, hl, hw, corners, obs).min(axis=-1))
+    n = boxes.shape[1]
+    if n < 2:
+        return best, np.zeros((boxes.shape[0], 0)), np.zeros((boxes.shape[0], 0), dtype=bool)
+    iu, ju = _triu(n)
+    d, o = _box_box_gap(c[:, iu], rot[:, iu], hl[:, iu], hw[:, iu], corners[:, :, iu],
+                        c[:, ju], rot[:, ju], hl[:, ju], hw[:, ju], corners[:, :, ju])
+    return best, d, o
 
 
 def clearances(boxes: np.ndarray, scene: Scene) -> Clearance:
@@ -1299,20 +1382,38 @@ def clearances(boxes: np.ndarray, scene: Scene) -> Clearance:
         boxes: (B, N, 5) robot bodies (:func:`body_boxes`).
         scene: the static obstacles of the B worlds.
 
-    All distances are exact (float64). Touching counts as a collision.
+    Distances are exact (float64) except box-to-ellipse corner distances for small problems
+    (at most 256 corner-ellipse pairs), which use a circumscribed 128-gon and may be low by at
+    most 3.0e-4 * max(a, b) (0.2 mm for a 0.65 m semi-axis; conservative: never reports a gap that
+    is not there); larger batches use a Newton solve (< 1e-12 m). Collision flags are exact.
+    Touching counts as a collision.
     """
     boxes = _check_boxes(boxes, scene.batch)
     b, n = boxes.shape[:2]
-    obstacle = _box_obstacle_distance(boxes, scene)
+    obs = scene._obstacles
+    pairs = n * (n - 1) // 2
+    v_poly = scene.polygons.shape[2]
+    per_world = max(1, 20 * pairs + n * (12 * scene.segments.shape[1] + (2 + 5 * v_poly) * scene.polygons.shape[1]
+                                         + 40 * scene.ellipses.shape[1] + 2 * scene.circles.shape[1]))
+    chunk = max(1, _CLEARANCE_CHUNK // per_world)
+    if chunk >= b:
+        obstacle, d, o = _clearance_chunk(boxes, obs)
+    else:
+        obstacle = np.empty((b, n))
+        d = np.empty((b, pairs))
+        o = np.empty((b, pairs), dtype=bool)
+
+        def work(b0: int) -> None:
+            sl = slice(b0, min(b, b0 + chunk))
+            obstacle[sl], d[sl], o[sl] = _clearance_chunk(boxes[sl], obs.take(sl))
+
+        _run_chunks(work, range(0, b, chunk))
     robots = np.full((b, n, n), np.inf)
     overlap = np.zeros((b, n, n), dtype=bool)
     if n > 1:
-        d, o = _box_vs_boxes(boxes)
-        iu, ju = np.triu_indices(n, 1)
-        robots[:, iu, ju] = d
-        robots[:, ju, iu] = d
-        overlap[:, iu, ju] = o
-        overlap[:, ju, iu] = o
+        iu, ju = _triu(n)
+        robots[:, iu, ju] = robots[:, ju, iu] = d
+        overlap[:, iu, ju] = overlap[:, ju, iu] = o
     return Clearance(obstacle, robots, obstacle <= 0.0, overlap)
 
 

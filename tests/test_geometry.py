@@ -428,23 +428,22 @@ def test_box_obstacle_overlaps_are_collisions() -> None:
     assert np.isinf(cl.obstacle[0, 0]) and not cl.obstacle_collision[0, 0]
 
 
-def test_point_ellipse_distance_matches_bounded_minimisation() -> None:
+@pytest.mark.parametrize(("a", "b", "iterations"), [(1.0, 0.1, 7), (0.3, 0.9, 7), (0.5, 0.5, 7), (2.0, 0.02, 12)])
+def test_point_ellipse_distance_matches_bounded_minimisation(a: float, b: float, iterations: int) -> None:
     rng = np.random.default_rng(3)
-    for a, b in [(1.0, 0.1), (0.3, 0.9), (0.5, 0.5)]:
-        ang = rng.uniform(0, 2 * np.pi, 40)
-        rad = rng.uniform(1.0001, 4.0, 40)
-        px, py = rad * a * np.cos(ang) * 1.0, rad * b * np.sin(ang)
-        px, py = px + 0.05 * np.sign(px) * rng.random(40), py
-        got = point_ellipse_distance(px, py, a, b)
-        for i in range(40):
+    ang = rng.uniform(0, 2 * np.pi, 60)
+    rad = np.exp(rng.uniform(np.log(1.0001), np.log(30.0), 60))  # near the surface up to far away
+    px, py = rad * a * np.cos(ang), rad * b * np.sin(ang)
+    got = point_ellipse_distance(px, py, a, b, iterations)
+    grid = np.linspace(0, 2 * np.pi, 4001)
+    for i in range(60):
 
-            def f(t: float, x: float = px[i], y: float = py[i], a: float = a, b: float = b) -> float:
-                return math.hypot(x - a * math.cos(t), y - b * math.sin(t))
+        def f(t: float, x: float = px[i], y: float = py[i]) -> float:
+            return math.hypot(x - a * math.cos(t), y - b * math.sin(t))
 
-            grid = np.linspace(0, 2 * np.pi, 2001)
-            t0 = grid[np.argmin([f(t) for t in grid])]
-            res = minimize_scalar(f, bounds=(t0 - 0.01, t0 + 0.01), method="bounded", options={"xatol": 1e-12})
-            assert got[i] == pytest.approx(res.fun, abs=1e-9)
+        t0 = grid[np.argmin(np.hypot(px[i] - a * np.cos(grid), py[i] - b * np.sin(grid)))]
+        res = minimize_scalar(f, bounds=(t0 - 0.002, t0 + 0.002), method="bounded", options={"xatol": 1e-13})
+        assert got[i] == pytest.approx(res.fun, abs=1e-9)
 
 
 def _polygon_distance_reference(pa: np.ndarray, pb: np.ndarray) -> float:
@@ -472,7 +471,10 @@ def _polygon_distance_reference(pa: np.ndarray, pb: np.ndarray) -> float:
     return min(vertex_edge(pa, pb), vertex_edge(pb, pa))
 
 
-def test_clearances_equal_reference_on_random_worlds() -> None:
+@pytest.mark.parametrize("corner_method", ["polygon", "newton"])
+def test_clearances_equal_reference_on_random_worlds(corner_method: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    if corner_method == "newton":  # the large-batch method for box-corner-to-ellipse distances
+        monkeypatch.setattr(G, "_ELLIPSE_POLYGON_MAX_CORNERS", 0)
     rng = np.random.default_rng(11)
     scene, poses, boxes = random_world(rng, batch=3, n=4)
     cl = clearances(boxes, scene)
@@ -492,7 +494,11 @@ def test_clearances_equal_reference_on_random_worlds() -> None:
                 ref = min(ref, _polygon_distance_reference(corners[w, i], poly))
             for x0, y0, x1, y1 in scene.segments[w]:
                 ref = min(ref, _polygon_distance_reference(corners[w, i], np.array([[x0, y0], [x1, y1]])))
-            assert cl.obstacle[w, i] == pytest.approx(ref, abs=1e-6)
+            if corner_method == "newton":
+                assert cl.obstacle[w, i] == pytest.approx(ref, abs=1e-6)
+            else:  # circumscribed 128-gon: never above the truth, low by at most 3.0e-4 * max(a, b)
+                tol = 3.0e-4 * scene.ellipses[w, :, 2:4].max()
+                assert ref - tol - 1e-9 <= cl.obstacle[w, i] <= ref + 1e-6
             assert cl.obstacle_collision[w, i] == (ref == 0.0)
             for j in range(4):
                 if i == j:
