@@ -11,6 +11,7 @@ import numpy as np
 from formation_env.config import load_scenario
 from formation_env.errors import ConfigError
 from formation_env.policies import Policy, make
+from formation_env.types import FormationChange, SensorPacket
 
 
 @dataclass
@@ -78,11 +79,42 @@ class EpisodeResult:
     frames: list[np.ndarray] | None = None
 
 
+class ModelPolicy:
+    """Adapter that lets a learned model act in :func:`run_episode` from flat observations.
+
+    ``model`` is anything with ``predict(observations, deterministic=...) -> (actions, state)``
+    (a Stable-Baselines3 model, for instance); it acts from the env's observation vectors, batched
+    over every agent it drives. No RL library is imported here.
+    """
+
+    def __init__(self, model: Any, deterministic: bool = True, name: str = "model") -> None:
+        self.model = model
+        self.deterministic = deterministic
+        self.name = name
+
+    def act_observations(self, observations: np.ndarray) -> np.ndarray:
+        """(K, D) observations -> (K, 2) normalised actions."""
+        actions, _ = self.model.predict(observations, deterministic=self.deterministic)
+        return np.asarray(actions, dtype=np.float32).reshape(len(observations), 2)
+
+    def reset(self, packet: SensorPacket, rng: np.random.Generator) -> None:
+        """Learned models keep no episode state here."""
+
+    def act(self, packet: SensorPacket) -> np.ndarray:
+        raise TypeError("ModelPolicy acts from observations; use act_observations")
+
+    def status(self) -> dict[str, Any]:
+        return {"mode": "model"}
+
+    def formation_request(self) -> FormationChange | None:
+        return None
+
+
 def _resolve(spec: Any, agent: str, params: Mapping[str, Any]) -> Policy:
     if isinstance(spec, str):
         kwargs = dict(params.get(agent, params.get(spec, {})))
         return make(spec, **kwargs)
-    if isinstance(spec, Policy):
+    if isinstance(spec, (Policy, ModelPolicy)):
         return spec
     raise ConfigError(f"policy for {agent} must be a registered name or a Policy, got {type(spec).__name__}")
 
@@ -103,7 +135,8 @@ def run_episode(
     Args:
         scenario: packaged name, YAML path, mapping or ScenarioConfig.
         policies: one name/Policy for every follower, or a mapping agent -> name/Policy (may also
-            name ``leader_0``); ``None`` uses the scenario's ``task.follower_policy``.
+            name ``leader_0``); ``None`` uses the scenario's ``task.follower_policy``. A
+            :class:`ModelPolicy` (a learned model) acts from the agents' observation vectors.
         leader_policy: the leader's policy; ``None`` uses ``task.leader_policy``.
         seed: the env seed (every random draw, the policies' generators included, follows it).
         policy_params: keyword arguments per agent id or per policy name.
@@ -158,8 +191,16 @@ def run_episode(
     actions_log, commands_log, rewards_log, status_log, events = [], [], [], [], []
     frames = [env.render()] if record_frames else None
     final_infos = infos
+    models: dict[int, tuple[ModelPolicy, list[str]]] = {}
+    for a in agents:
+        if isinstance(controllers[a], ModelPolicy):
+            models.setdefault(id(controllers[a]), (controllers[a], []))[1].append(a)
+    scripted = [a for a in agents if not isinstance(controllers[a], ModelPolicy)]
     while env.agents:
-        actions = {a: controllers[a].act(infos[a]["packet"]) for a in env.agents}
+        actions = {a: controllers[a].act(infos[a]["packet"]) for a in scripted}
+        for model, driven in models.values():
+            acts = model.act_observations(np.stack([obs[a] for a in driven]))
+            actions.update(zip(driven, acts))
         status_log.append({a: controllers[a].status() for a in agents})
         obs, rew, term, trunc, infos = env.step(actions)
         w = env.world
@@ -181,8 +222,9 @@ def run_episode(
                     changed = True
                     events.append((float(w.step[0] * env.params.dt), change.follower,
                                    f"formation change: follows {change.leader} (shape {change.shape_code})"))
-            if changed:  # the packets must show the new leader/reference
+            if changed:  # packets and observations must show the new leader/reference
                 infos = {a: {**infos[a], "packet": p} for a, p in env.packets().items()}
+                obs = env.observe()
         snapshot()
         if record_frames and (len(actions_log) % frame_every == 0 or not env.agents):
             frames.append(env.render())

@@ -224,6 +224,12 @@ class FormationParallelEnv(ParallelEnv):
         """Current sensor packets of all robots (also in ``infos[agent]["packet"]``)."""
         return build_packets(self.params, self.world, 0)
 
+    def observe(self) -> dict[str, np.ndarray]:
+        """Current observations of all agents (what the last ``step``/``reset`` returned, refreshed)."""
+        if self._world is None:
+            raise ResetNeededError("observe() called before reset()")
+        return self._observations()
+
     def set_formation(self, change: FormationChange) -> None:
         """Change a follower's leader and reference now (Form Change); metrics follow."""
         self._world = apply_formation_change(self.params, self.world, change)
