@@ -14,6 +14,7 @@ maximum of MAX over all pairs.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -21,9 +22,18 @@ import numpy as np
 from formation_env.world import WorldParams, WorldState
 
 
+@lru_cache(maxsize=64)
 def pair_mask(n: int) -> np.ndarray:
-    """(N, N) bool mask of the unordered pairs i < j."""
-    return np.triu(np.ones((n, n), dtype=bool), 1)
+    """(N, N) bool mask of the unordered pairs i < j (cached; do not modify)."""
+    mask = np.triu(np.ones((n, n), dtype=bool), 1)
+    mask.flags.writeable = False
+    return mask
+
+
+@lru_cache(maxsize=64)
+def pair_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column indices of the unordered pairs i < j (cached)."""
+    return np.triu_indices(n, 1)
 
 
 def mde_matrices(params: WorldParams, state: WorldState) -> dict[str, np.ndarray]:
@@ -40,12 +50,12 @@ def mde_matrices(params: WorldParams, state: WorldState) -> dict[str, np.ndarray
 
 def step_metrics(params: WorldParams, state: WorldState) -> dict[str, np.ndarray]:
     """Current values for ``infos`` (each (B,)): worst |Delta l| now, running MDE/MAX, collisions, clearance."""
-    mask = pair_mask(params.n_robots)
-    mats = mde_matrices(params, state)
+    iu, ju = pair_indices(params.n_robots)
+    elapsed = np.maximum(state.step, 1) * params.dt
     return {
-        "max_abs_pair_error": np.abs(state.pair_error)[:, mask].max(-1),
-        "mde": mats["mde"][:, mask].mean(-1),
-        "max": mats["max"][:, mask].max(-1),
+        "max_abs_pair_error": np.abs(state.pair_error[:, iu, ju]).max(-1),
+        "mde": np.sqrt(state.sq_error_sum[:, iu, ju] / elapsed[:, None]).mean(-1),
+        "max": state.max_error[:, iu, ju].max(-1),
         "collisions": state.robot_collision_events + state.obstacle_collision_events,
         "min_clearance": state.min_clearance,
     }

@@ -26,12 +26,19 @@ class ObservationLayout:
         slices: component name -> slice into the vector.
         low, high: (D,) float32 bounds of the Box space.
         position_scale: length [m] that maps to 1.0 for relative positions.
+        sonar_scale: (N, S) 1 / range_max on real transducers, 0 on padding [1/m].
+        velocity_scale: (N, 2) (1 / v_max, 1 / omega_max) [s/m, s/rad].
+        arena_center, arena_half: (2,) centre and half size of the arena [m].
     """
 
     slices: dict[str, slice]
     low: np.ndarray
     high: np.ndarray
     position_scale: float
+    sonar_scale: np.ndarray
+    velocity_scale: np.ndarray
+    arena_center: np.ndarray
+    arena_half: np.ndarray
 
     @property
     def size(self) -> int:
@@ -79,7 +86,13 @@ def observation_layout(params: WorldParams) -> ObservationLayout:
         lows.append(np.full(size, low))
         start += size
     low = np.concatenate(lows).astype(np.float32)
-    return ObservationLayout(slices=slices, low=low, high=np.ones_like(low), position_scale=scale)
+    sonar_scale = np.where(params.sonar.valid, 1.0 / params.sonar.range_max[:, None], 0.0)
+    return ObservationLayout(
+        slices=slices, low=low, high=np.ones_like(low), position_scale=scale, sonar_scale=sonar_scale,
+        velocity_scale=1.0 / np.stack([params.v_max, params.omega_max], -1),
+        arena_center=np.array([0.5 * (a.x_min + a.x_max), 0.5 * (a.y_min + a.y_max)]),
+        arena_half=np.array([0.5 * (a.x_max - a.x_min), 0.5 * (a.y_max - a.y_min)]),
+    )
 
 
 def _rotate_into(frame_pose: np.ndarray, vec: np.ndarray) -> np.ndarray:
@@ -93,12 +106,11 @@ def build_observations(params: WorldParams, state: WorldState, layout: Observati
     batch, n = state.leader.shape
     out = np.zeros((batch, n, layout.size), dtype=np.float64)
     sl = layout.slices
-    valid = params.sonar.valid
-    out[..., sl["sonar_ranges"]] = np.where(valid, state.sonar_ranges / params.sonar.range_max[:, None], 0.0)
-    out[..., sl["sonar_valid"]] = valid
+    out[..., sl["sonar_ranges"]] = state.sonar_ranges * layout.sonar_scale
+    out[..., sl["sonar_valid"]] = params.sonar.valid
     out[..., sl["sonar_fired"]] = state.sonar_fired
     vel = state.estimator.velocity_estimate
-    out[..., sl["velocity"]] = vel / np.stack([params.v_max, params.omega_max], -1)
+    out[..., sl["velocity"]] = vel * layout.velocity_scale
     out[:, 0, sl["is_leader"]] = 1.0
     L = layout.position_scale
     dist, bearing = polar_from_offset(state.offset)
@@ -109,12 +121,10 @@ def build_observations(params: WorldParams, state: WorldState, layout: Observati
     out[..., sl["reference"]] = ref
     est = state.estimator.estimate
     if "pose" in sl:
-        a = params.config.arena
-        cx, cy = 0.5 * (a.x_min + a.x_max), 0.5 * (a.y_min + a.y_max)
-        hx, hy = 0.5 * (a.x_max - a.x_min), 0.5 * (a.y_max - a.y_min)
-        out[..., sl["pose"]] = np.stack(
-            [(est[..., 0] - cx) / hx, (est[..., 1] - cy) / hy, np.cos(est[..., 2]), np.sin(est[..., 2])], -1
-        )
+        p = sl["pose"].start
+        out[..., p:p + 2] = (est[..., :2] - layout.arena_center) / layout.arena_half
+        out[..., p + 2] = np.cos(est[..., 2])
+        out[..., p + 3] = np.sin(est[..., 2])
     if "goal" in sl:
         has_goal = np.all(np.isfinite(state.goal), -1)
         g = np.where(has_goal[:, None], state.goal, 0.0)
@@ -128,7 +138,7 @@ def build_observations(params: WorldParams, state: WorldState, layout: Observati
         lest = est[rows, lead]
         rel = _rotate_into(est, lest[..., :2] - est[..., :2]) / L
         dth = wrap_angle(lest[..., 2] - est[..., 2])
-        lvel = vel[rows, lead] / np.stack([params.v_max, params.omega_max], -1)[lead]
+        lvel = vel[rows, lead] * layout.velocity_scale[lead]
         flag = (state.leader >= 0).astype(np.float64)
         block = np.concatenate([rel, np.cos(dth)[..., None], np.sin(dth)[..., None], lvel, flag[..., None]], -1)
         out[..., sl["leader"]] = block * flag[..., None]
