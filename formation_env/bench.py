@@ -446,97 +446,34 @@ def _run_model_episode(spec: PolicySpec, scenario: Any, seed: int, leader_policy
                        record_frames: bool, frame_every: int, overrides: Mapping[str, Any]) -> Any:
     """One logged episode in which a trained model drives its learning agents (shared policy).
 
-    Mirrors :func:`formation_env.run_episode` (same seeding, same formation-change handling, same
-    :class:`~formation_env.episode.EpisodeLog`); scripted agents act from their sensor packets,
-    learning agents from their observations with ``model.predict(obs, deterministic=True)``.
+    Runs :func:`formation_env.run_episode` with a :class:`~formation_env.episode.ModelPolicy` for the
+    learning agents (``model.predict(obs, deterministic=True)``) and the run's scripted policies for the
+    others, so seeding, formation changes and the log are exactly those of a scripted episode.
     """
-    from formation_env.episode import EpisodeLog, EpisodeResult
-    from formation_env.observations import build_observations
-    from formation_env.pettingzoo_env import FormationParallelEnv
-    from formation_env.policies import make
+    from formation_env.episode import ModelPolicy, run_episode
+    from formation_env.formation import agent_names
+    from formation_env.observations import observation_layout
+    from formation_env.world import compile_world
     from formation_env.wrappers import resolve_learning_agents, scripted_policy_names
 
     model, run_cfg = _load_model(spec)
-    env = FormationParallelEnv(_load(scenario, overrides), render_mode="rgb_array" if record_frames else None)
-    cfg = env.params.config
-    agents = list(env.possible_agents)
+    cfg = _load(scenario, overrides)
+    agents = list(agent_names(cfg.n_robots))
     learners = resolve_learning_agents(agents, run_cfg.get("learning_agents", "followers"))
     scripted = [a for a in agents if a not in learners]
     lead = leader_policy if leader_policy is not None else run_cfg.get("leader_policy")
     specs = scripted_policy_names(cfg, agents, scripted, run_cfg.get("policies"), lead)
-    params = dict(run_cfg.get("policy_params") or {})
-    controllers = {a: make(s, **dict(params.get(a, params.get(s, {})))) for a, s in specs.items()}
-    obs_shape = tuple(env.observation_space(agents[0]).shape)
+    obs_shape = (observation_layout(compile_world(cfg)).size,)
     model_shape = tuple(getattr(model.observation_space, "shape", ()) or ())
     if model_shape != obs_shape:
-        env.close()
         raise ConfigError(
             f"policy {spec.label!r}: the model expects observations of shape {model_shape}, scenario "
             f"{cfg.name!r} gives {obs_shape} (observation options {asdict(cfg.observation)})"
         )
-    obs, infos = env.reset(seed=seed)
-    rng = np.random.default_rng([seed, 1])
-    for a in agents:  # one draw per agent, in agent order, exactly as run_episode
-        sub = np.random.default_rng(rng.integers(2**63))
-        if a in controllers:
-            controllers[a].reset(infos[a]["packet"], sub)
-    keys = ("time", "true_pose", "est_pose", "sonar_ranges", "sonar_fired", "leader_index", "reference_offset",
-            "shape_code", "pair_error")
-    rec: dict[str, list] = {k: [] for k in keys}
-
-    def snapshot() -> None:
-        w = env.world
-        for k, v in zip(keys, (float(w.step[0] * env.params.dt), w.pose[0], w.estimator.estimate[0],
-                               w.sonar_ranges[0], w.sonar_fired[0], w.leader[0], w.offset[0], w.shape_code[0],
-                               w.pair_error[0])):
-            rec[k].append(v if k == "time" else np.array(v, copy=True))
-
-    snapshot()
-    actions_log, commands_log, rewards_log, status_log, events = [], [], [], [], []
-    frames = [env.render()] if record_frames else None
-    final_infos = infos
-    while env.agents:
-        actions = {a: controllers[a].act(infos[a]["packet"]) for a in scripted}
-        if learners:
-            act, _ = model.predict(np.stack([obs[a] for a in learners]), deterministic=True)
-            actions.update({a: np.asarray(act[k], dtype=np.float32).reshape(2) for k, a in enumerate(learners)})
-        status_log.append({a: controllers[a].status() if a in controllers else {"mode": "model"} for a in agents})
-        obs, rew, _, _, infos = env.step(actions)
-        w = env.world
-        actions_log.append(np.array([actions[a] for a in agents], dtype=np.float64))
-        commands_log.append(w.command[0].copy())
-        rewards_log.append(np.array([rew[a] for a in agents]))
-        if env.agents:
-            changed = False
-            for a in scripted:
-                change = controllers[a].formation_request()
-                if change is not None:
-                    env.set_formation(change)
-                    changed = True
-                    events.append((float(w.step[0] * env.params.dt), change.follower,
-                                   f"formation change: follows {change.leader} (shape {change.shape_code})"))
-            if changed:
-                infos = {a: {**infos[a], "packet": p} for a, p in env.packets().items()}
-                full = build_observations(env.params, env.world, env.layout)[0]
-                obs = {a: full[i] for i, a in enumerate(agents)}
-        snapshot()
-        if record_frames and (len(actions_log) % frame_every == 0 or not env.agents):
-            frames.append(env.render())
-        final_infos = infos
-    env.close()
-    n = len(agents)
-    log = EpisodeLog(agents=tuple(agents), dt=env.params.dt, **{k: np.asarray(v) for k, v in rec.items()},
-                     actions=np.asarray(actions_log).reshape(-1, n, 2),
-                     commands=np.asarray(commands_log).reshape(-1, n, 2),
-                     rewards=np.asarray(rewards_log).reshape(-1, n), status=status_log, events=events)
-    summary = dict(final_infos[agents[0]]["metrics"])
-    summary.pop("return", None)
-    summary.pop("return_metric", None)
-    summary["returns"] = {a: float(final_infos[a]["metrics"]["return"]) for a in agents}
-    summary["policies"] = {a: (specs[a] if a in specs else f"model:{spec.label}") for a in agents}
-    summary["seed"] = seed
-    summary["scenario"] = cfg.name
-    return EpisodeResult(metrics=summary, log=log, frames=frames)
+    learned = ModelPolicy(model, deterministic=True, name=f"model:{spec.label}")
+    policies = {**specs, **dict.fromkeys(learners, learned)}
+    return run_episode(cfg, policies, seed=seed, policy_params=run_cfg.get("policy_params"),
+                       record_frames=record_frames, frame_every=frame_every)
 
 
 def _load(scenario: Any, overrides: Mapping[str, Any]) -> Any:
