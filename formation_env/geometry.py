@@ -28,8 +28,9 @@ Exactness
 Performance
     Small batches run each shape type in a handful of complex-number NumPy calls. From about
     3e4 ray-shape pairs on, the ray kernel switches to a chunked layout (world axis innermost,
-    float32 by default, reused scratch buffers) and runs the chunks on a small thread pool
-    (:func:`set_num_threads`, or the ``FORMATION_ENV_GEOMETRY_THREADS`` environment variable).
+    float32 by default, reused scratch buffers); the chunks can run on a thread pool
+    (:func:`set_num_threads`, or the ``FORMATION_ENV_GEOMETRY_THREADS`` environment variable;
+    default 1 thread).
 """
 
 from __future__ import annotations
@@ -65,12 +66,10 @@ FAR = 1.0e6
 """Coordinate [m] of the inert shapes used to pad worlds with fewer obstacles."""
 
 _BIG = 1.0e30  # penalty that pushes invalid ray hits far beyond any range
-_TYPES = ("circle", "ellipse", "polygon", "segment", "box")
 _BOX_TYPE = 4
 _FLOAT32_MIN_PAIRS = 1 << 17  # "auto" precision switches to float32 above this many ray-shape pairs
-_NEWTON_ITERATIONS = 10
 _SOA_MIN_PAIRS = 1 << 15  # ray-shape pairs from which the chunked large-batch kernel is used
-_SOA_CHUNK_ELEMENTS = 1 << 17  # ray-shape pairs per chunk of the large-batch kernel
+_SOA_CHUNK_ELEMENTS = 1 << 19  # ray-shape pairs per chunk of the large-batch kernel
 
 
 def _fail(field: str, value: object, constraint: str) -> ConfigError:
@@ -431,7 +430,8 @@ def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarra
 
     Small problems run in one pass with complex arithmetic (few NumPy calls); large ones
     (>= _SOA_MIN_PAIRS ray-shape pairs) run in chunks of worlds with separate x/y arrays, the
-    world axis innermost and reused scratch buffers (long contiguous SIMD loops), on a thread pool.
+    world axis innermost and reused scratch buffers (long contiguous SIMD loops), optionally on a
+    thread pool (:func:`set_num_threads`).
     """
     b, n, g = bore.shape
     rr = ray_rot.shape[0]
@@ -752,7 +752,8 @@ def set_num_threads(n: int | None) -> None:
     """Threads used by the ray kernel for large batches (several chunks of worlds).
 
     ``None`` restores the default: the ``FORMATION_ENV_GEOMETRY_THREADS`` environment variable,
-    else min(4, CPU count). 1 disables threading. Results do not depend on the thread count.
+    else 1 (no threading: safe when several environments already share the cores). Results do
+    not depend on the thread count.
     """
     global _NUM_THREADS
     if n is None:
@@ -770,7 +771,7 @@ def _default_threads() -> int:
             return max(1, int(env))
         except ValueError as exc:
             raise _fail("FORMATION_ENV_GEOMETRY_THREADS", env, "must be an integer >= 1") from exc
-    return max(1, min(4, os.cpu_count() or 1))
+    return 1
 
 
 _NUM_THREADS = _default_threads()
@@ -1151,15 +1152,6 @@ class Clearance:
     robot_collision: np.ndarray
 
 
-def _point_box_sdf(px: np.ndarray, py: np.ndarray, cx: np.ndarray, cy: np.ndarray, c: np.ndarray,
-                   s: np.ndarray, hl: np.ndarray, hw: np.ndarray) -> np.ndarray:
-    """Signed distance [m] from points to oriented boxes (negative inside); broadcasting."""
-    rx, ry = px - cx, py - cy
-    qx = np.abs(c * rx + s * ry) - hl
-    qy = np.abs(c * ry - s * rx) - hw
-    return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
-
-
 def _point_segment_distance(px: np.ndarray, py: np.ndarray, ax: np.ndarray, ay: np.ndarray, ex: np.ndarray,
                             ey: np.ndarray) -> np.ndarray:
     """Distance from points to segments a + s e, s in [0, 1]; broadcasting."""
@@ -1196,7 +1188,7 @@ _CORNER_SIGNS = np.array([-1 - 1j, 1 - 1j, 1 + 1j, -1 + 1j])  # box corners CCW:
 _FACE_DIRS = np.array([1, 1j, -1, -1j])  # box face normals in the body frame: front, left, rear, right
 _ELLIPSE_POLYGON = 128  # vertices of the circumscribed polygon used for few corner-ellipse pairs
 _ELLIPSE_POLYGON_MAX_CORNERS = 256  # more corner-ellipse pairs than this (per chunk): Newton instead
-_CLEARANCE_CHUNK = 1 << 16  # candidate-direction elements per chunk of worlds
+_CLEARANCE_CHUNK = 1 << 17  # candidate-direction elements per chunk of worlds
 _NEXT4 = np.array([1, 2, 3, 0])
 _FACE_AXIS = np.array([False, True, False, True])[:, None, None, None]  # faces whose normal is the body's y
 _TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -1309,6 +1301,36 @@ def _box_box_gap(ci: np.ndarray, roti: np.ndarray, hli: np.ndarray, hwi: np.ndar
     return np.where(overlap, 0.0, np.fmax.reduce(sep, axis=0, initial=0.0)), overlap
 
 
+def _box_point_sdf(q: np.ndarray, hl: np.ndarray, hw: np.ndarray) -> np.ndarray:
+    """Signed distance from points q (complex, box frame) to the box [-hl, hl] x [-hw, hw]."""
+    dx, dy = np.abs(q.real) - hl, np.abs(q.imag) - hw
+    return np.hypot(np.maximum(dx, 0.0), np.maximum(dy, 0.0)) + np.minimum(np.maximum(dx, dy), 0.0)
+
+
+def _box_segment_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndarray, p0: np.ndarray,
+                     p1: np.ndarray) -> np.ndarray:
+    """Exact distance between boxes (S) and segments p0-p1 (S', complex), 0 where they overlap.
+
+    In the box frame: overlap by the separating-axis test (box axes and segment normal); otherwise
+    the distance is the smallest of the endpoints' distances to the box and the corners' distances
+    to the segment.
+    """
+    crot = np.conj(rot)
+    q0, q1 = (p0 - c) * crot, (p1 - c) * crot
+    e = q1 - q0
+    sep = ((np.minimum(q0.real, q1.real) > hl) | (np.maximum(q0.real, q1.real) < -hl)
+           | (np.minimum(q0.imag, q1.imag) > hw) | (np.maximum(q0.imag, q1.imag) < -hw)
+           | (np.abs((e * np.conj(q0)).imag) > hl * np.abs(e.imag) + hw * np.abs(e.real)))
+    corner = hl * _CORNER_SIGNS.real[:, None, None, None] + 1j * (hw * _CORNER_SIGNS.imag[:, None, None, None])
+    w = corner - q0  # (4,) + shape
+    ee = np.maximum((e * np.conj(e)).real, 1e-300)
+    t = np.minimum(np.maximum((np.conj(e) * w).real / ee, 0.0), 1.0)
+    w -= t * e
+    d = np.minimum(np.minimum(_box_point_sdf(q0, hl, hw), _box_point_sdf(q1, hl, hw)),
+                   np.sqrt((w * np.conj(w)).real.min(axis=0)))
+    return np.where(sep, np.maximum(d, 0.0), 0.0)
+
+
 def _box_ellipse_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndarray, corners: np.ndarray,
                      obs: _Obstacles) -> np.ndarray:
     """(B, N, Ke) distances between boxes (B, N) and ellipses, 0 where they overlap."""
@@ -1357,13 +1379,13 @@ def _clearance_chunk(boxes: np.ndarray, obs: _Obstacles) -> tuple[np.ndarray, np
     if obs.circles.shape[2]:
         cc = obs.circles  # (B, 1, Kc, 3)
         q = (cc[..., 0] + 1j * cc[..., 1] - c3) * np.conj(rot3)
-        qx, qy = np.abs(q.real) - hl3, np.abs(q.imag) - hw3
-        sdf = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
-        best = np.minimum(best, np.maximum(sdf - cc[..., 2], 0.0).min(axis=-1))
-    for verts, normals in (obs.seg, obs.poly):
-        if verts.shape[-1]:
-            gap = _box_convex_gap(c3, rot3, hl3, hw3, corners[..., None], verts, normals)[0]
-            best = np.minimum(best, gap.min(axis=-1))
+        best = np.minimum(best, np.maximum(_box_point_sdf(q, hl3, hw3) - cc[..., 2], 0.0).min(axis=-1))
+    if obs.seg[0].shape[-1]:
+        gap = _box_segment_gap(c3, rot3, hl3, hw3, obs.seg[0][0], obs.seg[0][1])
+        best = np.minimum(best, gap.min(axis=-1))
+    if obs.poly[0].shape[-1]:
+        gap = _box_convex_gap(c3, rot3, hl3, hw3, corners[..., None], *obs.poly)[0]
+        best = np.minimum(best, gap.min(axis=-1))
     if obs.ellipses.shape[2]:
         best = np.minimum(best, _box_ellipse_gap(c, rot, hl, hw, corners, obs).min(axis=-1))
     n = boxes.shape[1]
@@ -1393,7 +1415,7 @@ def clearances(boxes: np.ndarray, scene: Scene) -> Clearance:
     obs = scene._obstacles
     pairs = n * (n - 1) // 2
     v_poly = scene.polygons.shape[2]
-    per_world = max(1, 20 * pairs + n * (12 * scene.segments.shape[1] + (2 + 5 * v_poly) * scene.polygons.shape[1]
+    per_world = max(1, 20 * pairs + n * (4 * scene.segments.shape[1] + (2 + 5 * v_poly) * scene.polygons.shape[1]
                                          + 40 * scene.ellipses.shape[1] + 2 * scene.circles.shape[1]))
     chunk = max(1, _CLEARANCE_CHUNK // per_world)
     if chunk >= b:

@@ -6,7 +6,8 @@ from the transducer's world position (the min-over-rays rule of the hector / Gaz
 plugins). No echo within ``range_max`` reads ``range_max``; echoes closer than ``range_min`` read
 ``range_min`` (MobileSim clamps the same way).
 
-Noise (on echoes only, never on a ``range_max`` reading), then clipping to [range_min, range_max]:
+Noise (on echoes only, never on a ``range_max`` reading; r is the noise-free hit distance), then
+clipping to [range_min, range_max]:
     * ``"proportional"``: sigma = max(sigma_min, sigma_rel * r) (about +-1 % of reading);
     * ``"cubic"``: sigma^2 = cubic_coeff * r^3 (the MIT 6.01 soar empirical model, c = 0.0017 m^-1);
     * ``"none"``.
@@ -21,6 +22,11 @@ index order; transducers that did not fire keep their previous reading. Step 0 i
 
 Randomness: every call of :func:`sense` draws exactly ``standard_normal((B, N, S))`` then
 ``random((B, N, S))`` from the given generator, whatever the configuration and the data.
+
+Precision: ray casting runs in float64 for small batches and, with ``precision="auto"``, in
+float32 from about 1.3e5 ray-shape pairs on (B = 4096 x 3 robots x 8 sonars); readings then
+differ from the float64 ones by ~1e-6 m (set ``precision="float64"`` to avoid it). Results never
+depend on the thread count.
 """
 
 from __future__ import annotations
@@ -238,7 +244,7 @@ def fired_mask(params: SonarParams, step_index: np.ndarray, dt: float) -> np.nda
     """
     steps = _check_steps(step_index, dt)
     if params.firing_mode == "all":
-        return np.broadcast_to(params.valid, (steps.shape[0],) + params.valid.shape).copy()
+        return params.valid[None].repeat(steps.shape[0], axis=0)
     d = params._derived
     ratio = dt / params.fire_interval
     n_prev = np.floor(np.maximum(steps - 1, 0) * ratio + _SCHEDULE_EPS).astype(np.int64)
