@@ -9,7 +9,11 @@ One run measures env-steps/s and agent-steps/s for:
   is installed);
 * VMAS on CPU, a small custom scenario written below (3 ``DiffDrive`` agents, each with a 24-ray ``Lidar``
   that sees 5 circular obstacles and the other agents; lidar readings are part of the observation),
-  num_envs in {1, 64, 1024, 4096}, ``torch.set_num_threads(2)`` (if ``vmas`` is installed).
+  num_envs in {1, 64, 1024, 4096}, ``torch.set_num_threads(2)`` (if ``vmas`` is installed), plus one
+  control row at the largest B with ``torch.set_num_threads(1)``.  The script sets
+  ``OMP_WAIT_POLICY=PASSIVE`` (unless the caller set it) before torch is imported: with spinning
+  OpenMP threads and any other load on a 2-core machine, 2-thread VMAS ran up to ~25x slower, which
+  would flatter ratio (b).
 
 Method: every case draws its random actions before the timed region (a pool that the loop cycles
 through), runs warm-up steps that also calibrate a fixed step count per repetition (about
@@ -25,6 +29,7 @@ Usage::
     python baselines/bench_step.py --quick         # smaller budgets, skips B = 4096
     python baselines/bench_step.py --json out.json # also save the results
     python baselines/bench_step.py --profile       # + cProfile of formation_env PZ B=1 and batched B=4096
+    python baselines/bench_step.py --vmas-threads 1 --no-vmas-1thread   # VMAS rows on one thread
 
 Exit status: 0 when every formation_env case ran (missing optional packages only print
 ``not installed``), 1 when a formation_env case failed.
@@ -77,6 +82,8 @@ class CaseResult:
     rep_s: list[float] = field(default_factory=list)
     env_steps_per_s: float = 0.0
     agent_steps_per_s: float = 0.0
+    cpu_s: list[float] = field(default_factory=list)  # process CPU seconds of each repetition
+    env_steps_per_cpu_s: float = 0.0  # env-steps per process CPU-second (cheapest repetition)
     resets: int = 0  # episode resets (world resets for batched cases) during warm-up + timed reps
     note: str = ""
 
@@ -93,12 +100,14 @@ class Budget:
 # --------------------------------------------------------------------------------------------- timing
 
 
-def time_loop(run: Callable[[int], None], budget: Budget, min_steps: int = 3) -> tuple[int, list[float]]:
+def time_loop(run: Callable[[int], None], budget: Budget,
+              min_steps: int = 3) -> tuple[int, list[float], list[float]]:
     """Warm up ``run`` (which performs n loop iterations), pick a step count, time ``budget.reps`` reps.
 
     After one untimed step, the warm-up doubles the step count until one call takes at least
     ``budget.warmup_s / 2`` (or the total warm-up exceeds ``budget.warmup_s``); its last rate fixes
-    ``n`` so that one repetition takes about ``budget.rep_s``.  Returns (n, seconds of each repetition).
+    ``n`` so that one repetition takes about ``budget.rep_s``.  Returns (n, wall seconds of each
+    repetition, process CPU seconds of each repetition (all threads, ``time.process_time``)).
     """
     run(1)  # one-time costs (first-call allocations, lazy caches) stay out of the calibration
     n, spent, rate = 1, 0.0, 0.0
@@ -112,16 +121,20 @@ def time_loop(run: Callable[[int], None], budget: Budget, min_steps: int = 3) ->
             break
         n *= 2
     steps = max(min_steps, int(rate * budget.rep_s))
-    times = []
+    times, cpu = [], []
     for _ in range(budget.reps):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         run(steps)
         times.append(time.perf_counter() - t0)
-    return steps, times
+        cpu.append(time.process_time() - c0)
+    return steps, times, cpu
 
 
-def fill(result: CaseResult, steps: int, times: list[float], worlds: int) -> CaseResult:
+def fill(result: CaseResult, steps: int, times: list[float], cpu: list[float], worlds: int) -> CaseResult:
+    """Rates from the fastest repetition (wall) and the cheapest one (CPU)."""
     best = min(times)
+    result.env_steps_per_cpu_s = worlds * steps / max(min(cpu), 1e-9)
+    result.cpu_s = [round(t, 4) for t in cpu]
     result.steps_per_rep = steps
     result.rep_s = [round(t, 4) for t in times]
     result.best_rep_s = best
@@ -167,8 +180,8 @@ def bench_formation_parallel(budget: Budget) -> CaseResult:
             counter["i"] = i
             counter["resets"] += resets
 
-        steps, times = time_loop(run, budget)
-        fill(res, steps, times, 1)
+        steps, times, cpu = time_loop(run, budget)
+        fill(res, steps, times, cpu, 1)
         res.resets = counter["resets"]
         env.close()
     except Exception as exc:  # noqa: BLE001 - report the failure in the table, keep going
@@ -200,8 +213,8 @@ def bench_formation_batched(batch: int, budget: Budget) -> CaseResult:
             counter["i"] = i
             counter["done"] += done
 
-        steps, times = time_loop(run, budget)
-        fill(res, steps, times, batch)
+        steps, times, cpu = time_loop(run, budget)
+        fill(res, steps, times, cpu, batch)
         res.resets = counter["done"]
         res.note = "auto-reset inside step"
     except Exception as exc:  # noqa: BLE001
@@ -245,8 +258,8 @@ def bench_mpe2(budget: Budget) -> CaseResult:
             counter["i"] = i
             counter["resets"] += resets
 
-        steps, times = time_loop(run, budget)
-        fill(res, steps, times, 1)
+        steps, times, cpu = time_loop(run, budget)
+        fill(res, steps, times, cpu, 1)
         res.resets = counter["resets"]
         res.note = f"actions U{tuple(float(x) for x in (low[0], high[0]))}^{space.shape[0]} (its Box space)"
         env.close()
@@ -323,6 +336,9 @@ def make_vmas_scenario() -> Any:
 def bench_vmas(batch: int, budget: Budget, threads: int = 2) -> CaseResult:
     """VMAS on CPU: ``env.step([u_0, u_1, u_2])`` with u_i (num_envs, 2), no resets (infinite horizon)."""
     res = CaseResult(f"VMAS diff-drive+lidar B={batch}", "vmas", "vmas-vectorised", batch, N_AGENTS)
+    if threads != 2:
+        res.case += f" ({threads} thr)"
+        res.api = f"vmas-vectorised-{threads}thr"
     if importlib.util.find_spec("vmas") is None:
         res.status = "not installed"
         return res
@@ -348,8 +364,8 @@ def bench_vmas(batch: int, budget: Budget, threads: int = 2) -> CaseResult:
             counter["i"] = i
 
         with torch.no_grad():
-            steps, times = time_loop(run, budget)
-        fill(res, steps, times, batch)
+            steps, times, cpu = time_loop(run, budget)
+        fill(res, steps, times, cpu, batch)
         res.note = f"torch {torch.__version__}, {torch.get_num_threads()} threads"
     except Exception as exc:  # noqa: BLE001
         res.status = error_text(exc)
@@ -394,7 +410,7 @@ def machine_info() -> dict[str, Any]:
         pass
     thread_vars = {k: v for k, v in sorted(os.environ.items())
                    if k.startswith("OPENBLAS") or k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
-                                                       "FORMATION_ENV_GEOMETRY_THREADS")}
+                                                       "FORMATION_ENV_GEOMETRY_THREADS", "OMP_WAIT_POLICY")}
     try:
         from formation_env import geometry
 
@@ -443,16 +459,17 @@ def print_machine(info: dict[str, Any]) -> None:
 
 
 def print_table(results: list[CaseResult]) -> None:
-    head = f"{'case':<36} {'B':>5} {'N':>2} {'env-steps/s':>13} {'agent-steps/s':>14} " \
-           f"{'steps/rep':>9} {'best rep s':>10} {'resets':>6}  note"
+    head = f"{'case':<36} {'B':>5} {'N':>2} {'env-steps/s':>12} {'agent-steps/s':>13} " \
+           f"{'env-st/CPU-s':>12} {'steps/rep':>9} {'best rep s':>10} {'resets':>6}  note"
     print(head)
     print("-" * len(head))
     for r in results:
         if r.status != "ok":
             print(f"{r.case:<36} {r.batch:>5} {r.n_agents:>2} {r.status}")
             continue
-        print(f"{r.case:<36} {r.batch:>5} {r.n_agents:>2} {_fmt_rate(r.env_steps_per_s):>13} "
-              f"{_fmt_rate(r.agent_steps_per_s):>14} {r.steps_per_rep:>9} {r.best_rep_s:>10.3f} "
+        print(f"{r.case:<36} {r.batch:>5} {r.n_agents:>2} {_fmt_rate(r.env_steps_per_s):>12} "
+              f"{_fmt_rate(r.agent_steps_per_s):>13} {_fmt_rate(r.env_steps_per_cpu_s):>12} "
+              f"{r.steps_per_rep:>9} {r.best_rep_s:>10.3f} "
               f"{r.resets:>6}  {r.note}")
 
 
@@ -486,6 +503,24 @@ def compute_ratios(results: list[CaseResult], batches: tuple[int, ...]) -> list[
         ratio_b["ratio"] = fe_b.agent_steps_per_s / vm_b.agent_steps_per_s
         ratio_b["verdict"] = "PASS" if ratio_b["ratio"] >= TARGET_RATIO else "MISS"
     out.append(ratio_b)
+
+    vm_any = [r for r in results if r.framework == "vmas" and r.batch == b and r.status == "ok"]
+    if fe_b and len(vm_any) > 1:
+        best = max(vm_any, key=lambda r: r.agent_steps_per_s)
+        ratio_c: dict[str, Any] = {
+            "name": f"(b, conservative) same, against the fastest VMAS thread setting at B={b} ({best.case})",
+            "target": TARGET_RATIO, "ratio": fe_b.agent_steps_per_s / best.agent_steps_per_s, "batch": b}
+        ratio_c["verdict"] = "PASS" if ratio_c["ratio"] >= TARGET_RATIO else "MISS"
+        out.append(ratio_c)
+    if fe_b and vm_any:
+        best_cpu = max(vm_any, key=lambda r: r.env_steps_per_cpu_s)
+        ratio_d: dict[str, Any] = {
+            "name": f"(b, per CPU-second) formation_env / VMAS env-steps per process CPU-s at B={b} "
+                    f"(best VMAS row: {best_cpu.case})",
+            "target": TARGET_RATIO, "batch": b,
+            "ratio": fe_b.env_steps_per_cpu_s / best_cpu.env_steps_per_cpu_s}
+        ratio_d["verdict"] = "PASS" if ratio_d["ratio"] >= TARGET_RATIO else "MISS"
+        out.append(ratio_d)
     return out
 
 
@@ -516,7 +551,7 @@ def profile_formation(top: int = 20) -> None:
             env.step(pool[i % ACTION_POOL])
 
     pz_loop(50)
-    _profile("formation_env PZ parallel B=1, 2000 steps", lambda: pz_loop(2000), top)
+    _profile("formation_env PZ parallel B=1, 2000 steps", lambda: pz_loop(2000), top, 2000)
 
     from formation_env.vector import BatchedFormationEnv
 
@@ -529,10 +564,10 @@ def profile_formation(top: int = 20) -> None:
             venv.step(bacts[i % 8])
 
     b_loop(3)
-    _profile("formation_env batched B=4096, 30 steps", lambda: b_loop(30), top)
+    _profile("formation_env batched B=4096, 30 steps", lambda: b_loop(30), top, 30)
 
 
-def _profile(title: str, fn: Callable[[], None], top: int) -> None:
+def _profile(title: str, fn: Callable[[], None], top: int, steps: int) -> None:
     prof = cProfile.Profile()
     t0 = time.perf_counter()
     prof.enable()
@@ -545,7 +580,9 @@ def _profile(title: str, fn: Callable[[], None], top: int) -> None:
     for (fname, line, func), (_cc, nc, tt, ct, _callers) in stats.stats.items():  # type: ignore[attr-defined]
         rows.append((tt, ct, nc, func, fname, line))
     rows.sort(reverse=True)
-    print(f"== profile: {title} (wall {wall:.2f} s under cProfile, sum tottime {total:.2f} s) ==")
+    calls = stats.total_calls  # type: ignore[attr-defined]
+    print(f"== profile: {title} (wall {wall:.2f} s under cProfile, sum tottime {total:.2f} s, "
+          f"{calls / steps:,.0f} Python-level calls per step) ==")
     print(f"{'tottime %':>9} {'cumtime s':>9} {'calls':>8}  function (file:line)")
     for tt, ct, nc, func, fname, line in rows[:top]:
         short = fname
@@ -572,9 +609,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="target seconds per timed repetition (default 0.8, --quick 0.25)")
     parser.add_argument("--vmas-threads", type=int, default=2,
                         help="torch.set_num_threads for VMAS (default 2)")
+    parser.add_argument("--no-vmas-1thread", action="store_true",
+                        help="skip the VMAS single-thread control row at the largest B")
     parser.add_argument("--profile", action="store_true",
                         help="also cProfile the formation_env PZ B=1 and batched B=4096 steps")
     args = parser.parse_args(argv)
+    if "torch" not in sys.modules:
+        # torch's OpenMP threads spin-wait by default; with any other load on a 2-core VM that makes
+        # 2-thread VMAS up to ~25x slower (measured). PASSIVE is the fair setting here; an explicit
+        # OMP_WAIT_POLICY from the caller is kept. Must be set before torch is first imported.
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
     rep_s = args.rep_seconds if args.rep_seconds is not None else (0.25 if args.quick else 0.8)
     budget = Budget(warmup_s=0.25 if args.quick else 0.6, rep_s=rep_s)
@@ -605,6 +649,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             results.append(CaseResult(f"VMAS diff-drive+lidar B={b}", "vmas", "vmas-vectorised", b, N_AGENTS,
                                       status="skipped (--quick)"))
+    if args.vmas_threads != 1 and not args.no_vmas_1thread:
+        # Control row: with other load on the machine, torch's 2-thread OpenMP loops can slow down
+        # several-fold; the single-thread figure keeps ratio (b) honest (see the 'conservative' ratio).
+        results.append(bench_vmas(max(batches), budget, threads=1))
     elapsed = time.perf_counter() - t_start
 
     print("== step throughput (best of reps) ==")
