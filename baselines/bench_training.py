@@ -51,8 +51,14 @@ def make_view(view: str, worlds: int, max_cycles: int, scenario: str = SCENARIO)
     if view == "native-all":
         return wrappers.FormationVecEnv(scenario, num_worlds=worlds, learning_agents="all", **ov)
     if view == "native-loop":
-        return wrappers.FormationVecEnv(scenario, num_worlds=worlds, learning_agents="follower_0",
-                                        policies="cartesian", scripted="per_world", **ov)
+        return wrappers.FormationVecEnv(
+            scenario,
+            num_worlds=worlds,
+            learning_agents="follower_0",
+            policies="cartesian",
+            scripted="per_world",
+            **ov,
+        )
     if view == "supersuit":
         return wrappers.supersuit_vec_env(scenario, worlds, **ov)
     if view == "follower-dummy":
@@ -77,8 +83,17 @@ def ppo_rate(env: Any, steps: int, n_steps: int, seed: int = 0) -> tuple[float, 
     from stable_baselines3 import PPO
 
     batch = max(n_steps * env.num_envs // 4, 2)  # 4 minibatches per epoch in every view
-    model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=batch, n_epochs=5, seed=seed, device="cpu",
-                policy_kwargs={"net_arch": [64, 64]}, verbose=0)
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=n_steps,
+        batch_size=batch,
+        n_epochs=5,
+        seed=seed,
+        device="cpu",
+        policy_kwargs={"net_arch": [64, 64]},
+        verbose=0,
+    )
     t0 = time.perf_counter()
     model.learn(steps)
     return model.num_timesteps / (time.perf_counter() - t0), int(model.num_timesteps)
@@ -94,10 +109,19 @@ def run(views: Sequence[str], steps: int, worlds: int, max_cycles: int, n_steps:
         collect = collect_rate(env, steps // 2)
         env = make_view(view, worlds, max_cycles)
         rate, done = ppo_rate(env, steps, n_steps)
-        rows.append({"view": view, "num_envs": int(env.num_envs), "timesteps": done,
-                     "ppo_steps_per_s": round(rate, 1), "collect_steps_per_s": round(collect, 1)})
-        print(f"{view:>15s}: {env.num_envs:4d} rows  PPO {rate:9.1f} steps/s   env-only {collect:9.1f} steps/s",
-              flush=True)
+        rows.append(
+            {
+                "view": view,
+                "num_envs": int(env.num_envs),
+                "timesteps": done,
+                "ppo_steps_per_s": round(rate, 1),
+                "collect_steps_per_s": round(collect, 1),
+            }
+        )
+        print(
+            f"{view:>15s}: {env.num_envs:4d} rows  PPO {rate:9.1f} steps/s   env-only {collect:9.1f} steps/s",
+            flush=True,
+        )
         env.close()
     return rows
 
@@ -105,14 +129,18 @@ def run(views: Sequence[str], steps: int, worlds: int, max_cycles: int, n_steps:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="PPO training throughput of the formation_env RL views.")
     ap.add_argument("--steps", type=int, default=40_000, help="PPO timesteps per view")
-    ap.add_argument("--worlds", type=int, default=16, help="worlds (native), copies (supersuit), envs (follower)")
+    ap.add_argument(
+        "--worlds", type=int, default=16, help="worlds (native), copies (supersuit), envs (follower)"
+    )
     ap.add_argument("--max-cycles", type=int, default=400, help="episode length")
     ap.add_argument("--n-steps", type=int, default=64, help="PPO n_steps (per row)")
     ap.add_argument("--views", nargs="+", default=list(VIEWS), choices=VIEWS)
     ap.add_argument("--out", default=None, help="write bench_training.csv / .md here")
     args = ap.parse_args(argv)
-    print(f"scenario {SCENARIO}, {args.worlds} worlds/copies/envs, PPO n_steps={args.n_steps}, 4 minibatches, "
-          f"5 epochs, MLP 64x64, 1 torch thread, {args.steps} timesteps per view")
+    print(
+        f"scenario {SCENARIO}, {args.worlds} worlds/copies/envs, PPO n_steps={args.n_steps}, 4 minibatches, "
+        f"5 epochs, MLP 64x64, 1 torch thread, {args.steps} timesteps per view"
+    )
     rows = run(args.views, args.steps, args.worlds, args.max_cycles, args.n_steps)
     base = {r["view"]: r["ppo_steps_per_s"] for r in rows}
     if "native" in base:
@@ -126,8 +154,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             w.writeheader()
             w.writerows(rows)
         lines = ["| view | rows | PPO steps/s | env-only steps/s |", "|---|---:|---:|---:|"]
-        lines += [f"| {r['view']} | {r['num_envs']} | {r['ppo_steps_per_s']:.0f} | {r['collect_steps_per_s']:.0f} |"
-                  for r in rows]
+        lines += [
+            f"| {r['view']} | {r['num_envs']} | {r['ppo_steps_per_s']:.0f} | {r['collect_steps_per_s']:.0f} |"
+            for r in rows
+        ]
         (out / "bench_training.md").write_text("\n".join(lines) + "\n")
     return 0
 

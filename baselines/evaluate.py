@@ -39,7 +39,6 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import formation_env  # noqa: E402
 from formation_env.config import load_scenario  # noqa: E402
 from formation_env.errors import ConfigError  # noqa: E402
 from formation_env.formation import agent_names  # noqa: E402
@@ -55,17 +54,33 @@ if str(Path(__file__).resolve().parent) not in sys.path:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
 from train import eval_scenario, load_config  # noqa: E402
 
-TABLE_COLUMNS = ("method", "episodes", "mde_mm", "mde_mm_std", "max_mm", "max_mm_std", "collisions", "success",
-                 "return")
+TABLE_COLUMNS = (
+    "method",
+    "episodes",
+    "mde_mm",
+    "mde_mm_std",
+    "max_mm",
+    "max_mm_std",
+    "collisions",
+    "success",
+    "return",
+)
 
 
 # --------------------------------------------------------------------------------------------
 # episodes
 # --------------------------------------------------------------------------------------------
-def run_model_episode(model: Any, scenario: Any, seed: int, learning_agents: str | Sequence[str] = "followers",
-                      policies: Any = None, leader_policy: Any = None,
-                      policy_params: Mapping[str, Any] | None = None, deterministic: bool = True,
-                      **overrides: Any) -> dict[str, Any]:
+def run_model_episode(
+    model: Any,
+    scenario: Any,
+    seed: int,
+    learning_agents: str | Sequence[str] = "followers",
+    policies: Any = None,
+    leader_policy: Any = None,
+    policy_params: Mapping[str, Any] | None = None,
+    deterministic: bool = True,
+    **overrides: Any,
+) -> dict[str, Any]:
     """One episode: ``model`` drives the learning agents (shared policy), scripted policies the rest.
 
     ``model`` needs ``predict(obs (K, D), deterministic) -> (actions (K, 2), state)`` (any SB3
@@ -118,14 +133,20 @@ def run_model_episode(model: Any, scenario: Any, seed: int, learning_agents: str
     return summary
 
 
-def episode_row(method: str, summary: Mapping[str, Any], roles: Sequence[str], has_goal: bool) -> dict[str, Any]:
+def episode_row(
+    method: str, summary: Mapping[str, Any], roles: Sequence[str], has_goal: bool
+) -> dict[str, Any]:
     """One table row (mm units) from an episode summary; ``roles`` = agents whose returns are averaged."""
     rets = [summary["returns"][a] for a in roles]
     return {
-        "method": method, "seed": int(summary["seed"]),
-        "mde_mm": 1000.0 * float(summary["mde"]), "max_mm": 1000.0 * float(summary["max"]),
-        "collisions": int(summary["collisions"]), "success": bool(episode_success(summary, has_goal)),
-        "return": float(np.mean(rets)) if rets else float("nan"), "steps": int(summary["steps"]),
+        "method": method,
+        "seed": int(summary["seed"]),
+        "mde_mm": 1000.0 * float(summary["mde"]),
+        "max_mm": 1000.0 * float(summary["max"]),
+        "collisions": int(summary["collisions"]),
+        "success": bool(episode_success(summary, has_goal)),
+        "return": float(np.mean(rets)) if rets else float("nan"),
+        "steps": int(summary["steps"]),
     }
 
 
@@ -138,25 +159,33 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         def col(key: str, sel: list = sel) -> np.ndarray:
             return np.array([float(r[key]) for r in sel])
 
-        out.append({
-            "method": method, "episodes": len(sel),
-            "mde_mm": float(col("mde_mm").mean()), "mde_mm_std": float(col("mde_mm").std()),
-            "max_mm": float(col("max_mm").mean()), "max_mm_std": float(col("max_mm").std()),
-            "collisions": float(col("collisions").mean()), "success": float(col("success").mean()),
-            "return": float(col("return").mean()),
-        })
+        out.append(
+            {
+                "method": method,
+                "episodes": len(sel),
+                "mde_mm": float(col("mde_mm").mean()),
+                "mde_mm_std": float(col("mde_mm").std()),
+                "max_mm": float(col("max_mm").mean()),
+                "max_mm_std": float(col("max_mm").std()),
+                "collisions": float(col("collisions").mean()),
+                "success": float(col("success").mean()),
+                "return": float(col("return").mean()),
+            }
+        )
     return out
 
 
 def markdown_table(summary: Sequence[Mapping[str, Any]]) -> str:
     """The summary as a Markdown table (MDE = RMS distance error, mean over pairs)."""
-    lines = ["| method | episodes | MDE RMS [mm] | MAX [mm] | collisions / episode | success | return |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| method | episodes | MDE RMS [mm] | MAX [mm] | collisions / episode | success | return |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in summary:
         lines.append(
             f"| {r['method']} | {r['episodes']} | {r['mde_mm']:.1f} ± {r['mde_mm_std']:.1f} | "
-            f"{r['max_mm']:.1f} ± {r['max_mm_std']:.1f} | {r['collisions']:.2f} | {100 * r['success']:.0f}% | "
-            f"{r['return']:.4f} |"
+            f"{r['max_mm']:.1f} ± {r['max_mm_std']:.1f} | {r['collisions']:.2f} | "
+            f"{100 * r['success']:.0f}% | {r['return']:.4f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -177,8 +206,12 @@ def read_csv(path: str | Path) -> list[dict[str, str]]:
 # --------------------------------------------------------------------------------------------
 # curves
 # --------------------------------------------------------------------------------------------
-def plot_curves(curves: Sequence[tuple[str, str | Path]], out_png: str | Path,
-                baselines: Sequence[Mapping[str, Any]] = (), title: str = "") -> Path:
+def plot_curves(
+    curves: Sequence[tuple[str, str | Path]],
+    out_png: str | Path,
+    baselines: Sequence[Mapping[str, Any]] = (),
+    title: str = "",
+) -> Path:
     """Learning curves (held-out MDE and MAX [mm] vs environment steps) with scripted baselines as lines.
 
     ``curves``: (label, path of a run's ``eval_curve.csv``); ``baselines``: summary rows to draw flat.
@@ -194,11 +227,18 @@ def plot_curves(curves: Sequence[tuple[str, str | Path]], out_png: str | Path,
         rows = read_csv(path)
         x = np.array([float(r["timesteps"]) for r in rows])
         for ax, key in zip(axes, ("mde_mm", "max_mm")):
-            ax.plot(x, [float(r[key]) for r in rows], "o-", color=colours[k % len(colours)], label=label, ms=3)
+            ax.plot(
+                x, [float(r[key]) for r in rows], "o-", color=colours[k % len(colours)], label=label, ms=3
+            )
     for k, b in enumerate(baselines):
         for ax, key in zip(axes, ("mde_mm", "max_mm")):
-            ax.axhline(float(b[key]), ls="--", lw=1, color=colours[(k + len(curves)) % len(colours)],
-                       label=f"{b['method']}")
+            ax.axhline(
+                float(b[key]),
+                ls="--",
+                lw=1,
+                color=colours[(k + len(curves)) % len(colours)],
+                label=f"{b['method']}",
+            )
     for ax, name in zip(axes, ("MDE (RMS, mean over pairs) [mm]", "MAX [mm]")):
         ax.set_xlabel("environment steps (agent transitions)")
         ax.set_ylabel(name)
@@ -228,9 +268,15 @@ def load_model(path: str | Path, algo: str) -> Any:
     return cls.load(str(path), device="cpu")
 
 
-def evaluate(cfg: Mapping[str, Any], models: Sequence[tuple[str, str | Path]], scripted: Sequence[str],
-             seeds: Sequence[int], extra_overrides: Mapping[str, Any] | None = None,
-             scripted_leader: str | None = None, log: bool = True) -> list[dict[str, Any]]:
+def evaluate(
+    cfg: Mapping[str, Any],
+    models: Sequence[tuple[str, str | Path]],
+    scripted: Sequence[str],
+    seeds: Sequence[int],
+    extra_overrides: Mapping[str, Any] | None = None,
+    scripted_leader: str | None = None,
+    log: bool = True,
+) -> list[dict[str, Any]]:
     """Episode rows for every (method, seed).
 
     Args:
@@ -248,8 +294,11 @@ def evaluate(cfg: Mapping[str, Any], models: Sequence[tuple[str, str | Path]], s
     has_goal = scen_cfg.task.goal is not None
     agents = agent_names(scen_cfg.n_robots)
     roles = resolve_learning_agents(agents, cfg["learning_agents"])
-    common = {"policies": cfg.get("policies"), "leader_policy": cfg.get("leader_policy"),
-              "policy_params": cfg.get("policy_params")}
+    common = {
+        "policies": cfg.get("policies"),
+        "leader_policy": cfg.get("leader_policy"),
+        "policy_params": cfg.get("policy_params"),
+    }
     rows = []
     for label, path in models:
         model = load_model(path, cfg["algo"])
@@ -258,8 +307,11 @@ def evaluate(cfg: Mapping[str, Any], models: Sequence[tuple[str, str | Path]], s
             summary = run_model_episode(model, scenario, seed, roles, **common, **overrides)
             rows.append(episode_row(label, summary, roles, has_goal))
             if log:
-                print(f"  {label:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, MAX {rows[-1]['max_mm']:.1f} mm "
-                      f"({time.perf_counter() - t0:.1f} s)", flush=True)
+                print(
+                    f"  {label:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, "
+                    f"MAX {rows[-1]['max_mm']:.1f} mm ({time.perf_counter() - t0:.1f} s)",
+                    flush=True,
+                )
     for name in scripted:
         pol = dict(common)
         mapping = dict(pol["policies"]) if isinstance(pol["policies"], Mapping) else {}
@@ -272,8 +324,11 @@ def evaluate(cfg: Mapping[str, Any], models: Sequence[tuple[str, str | Path]], s
             summary = run_model_episode(None, scenario, seed, [], **pol, **overrides)
             rows.append(episode_row(name, summary, roles, has_goal))
             if log:
-                print(f"  {name:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, MAX {rows[-1]['max_mm']:.1f} mm "
-                      f"({time.perf_counter() - t0:.1f} s)", flush=True)
+                print(
+                    f"  {name:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, "
+                    f"MAX {rows[-1]['max_mm']:.1f} mm ({time.perf_counter() - t0:.1f} s)",
+                    flush=True,
+                )
     return rows
 
 
@@ -292,21 +347,32 @@ def parse_seeds(values: Sequence[str]) -> list[int]:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", required=True, help="training config YAML (scenario, agents, observation)")
-    ap.add_argument("--model", action="append", default=[], metavar="[LABEL=]PATH", help="saved model (repeatable)")
+    ap.add_argument(
+        "--model", action="append", default=[], metavar="[LABEL=]PATH", help="saved model (repeatable)"
+    )
     ap.add_argument("--scripted", nargs="*", default=[], help="scripted follower policies to compare")
-    ap.add_argument("--scripted-leader", default=None, help="leader policy of the scripted rows (default: config)")
+    ap.add_argument(
+        "--scripted-leader", default=None, help="leader policy of the scripted rows (default: config)"
+    )
     ap.add_argument("--seeds", nargs="+", default=["100-104"], help="held-out seeds, e.g. 100-104 or 100 101")
     ap.add_argument("--max-cycles", type=int, default=None, help="override the episode length (quick runs)")
     ap.add_argument("--out", default="outputs/rl_eval", help="output folder")
     ap.add_argument("--name", default="eval", help="file name stem")
-    ap.add_argument("--curves", action="append", default=[], metavar="[LABEL=]CSV",
-                    help="eval_curve.csv of a run, plotted against steps (repeatable)")
+    ap.add_argument(
+        "--curves",
+        action="append",
+        default=[],
+        metavar="[LABEL=]CSV",
+        help="eval_curve.csv of a run, plotted against steps (repeatable)",
+    )
     ap.add_argument("--title", default="", help="plot title")
     args = ap.parse_args(argv)
 
     cfg = load_config(args.config)
-    models = [tuple(m.split("=", 1)) if "=" in m else (f"{cfg['algo'].upper()} {Path(m).parent.name}", m)
-              for m in args.model]
+    models = [
+        tuple(m.split("=", 1)) if "=" in m else (f"{cfg['algo'].upper()} {Path(m).parent.name}", m)
+        for m in args.model
+    ]
     extra = {"max_cycles": args.max_cycles} if args.max_cycles else {}
     seeds = parse_seeds(args.seeds)
     print(f"evaluating {len(models)} model(s) and {len(args.scripted)} scripted policies on seeds {seeds}")

@@ -30,6 +30,7 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
 ``normalize_reward`` wrap in ``VecNormalize(norm_obs=False, norm_reward=True)`` (returns in logs
                     and evaluations stay raw)
 ``algo_kwargs``     keyword arguments of the SB3 algorithm (``policy_kwargs`` included)
+``lr_schedule``     ``constant`` or ``linear`` (``algo_kwargs.learning_rate`` decays linearly to 0)
 ``policy_features`` ``none`` (plain MLP on the observation) or ``formation``
                     (:class:`formation_env.wrappers.FormationFeaturesExtractor`: a parameter-free
                     layer that appends the own-frame target error and feed-forward velocity
@@ -89,6 +90,7 @@ DEFAULTS: dict[str, Any] = {
     "check_nan": False,
     "algo_kwargs": {},
     "policy_features": "none",
+    "lr_schedule": "constant",
     "eval": {"every_steps": 0, "seeds": [1000], "overrides": {}},
     "checkpoint_every": 0,
     "wall_budget_s": 0,
@@ -138,9 +140,14 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         v = cfg[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise ConfigError(f"config.{key} must be an integer >= 0, got {v!r}")
-    if not isinstance(cfg["train_variants"], list) or not cfg["train_variants"] or not all(
-            isinstance(v, Mapping) for v in cfg["train_variants"]):
-        raise ConfigError(f"config.train_variants must be a non-empty list of mappings, got {cfg['train_variants']!r}")
+    if (
+        not isinstance(cfg["train_variants"], list)
+        or not cfg["train_variants"]
+        or not all(isinstance(v, Mapping) for v in cfg["train_variants"])
+    ):
+        raise ConfigError(
+            f"config.train_variants must be a non-empty list of mappings, got {cfg['train_variants']!r}"
+        )
     ev = cfg["eval"]
     bad = sorted(set(ev) - {"every_steps", "seeds", "overrides"})
     if bad:
@@ -148,11 +155,16 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
     if not isinstance(ev["seeds"], list) or not all(isinstance(s, int) and s >= 0 for s in ev["seeds"]):
         raise ConfigError(f"config.eval.seeds must be a list of integers >= 0, got {ev['seeds']!r}")
     if cfg["policy_features"] not in ("none", "formation"):
-        raise ConfigError(f"config.policy_features must be 'none' or 'formation', got {cfg['policy_features']!r}")
+        raise ConfigError(
+            f"config.policy_features must be 'none' or 'formation', got {cfg['policy_features']!r}"
+        )
+    if cfg["lr_schedule"] not in ("constant", "linear"):
+        raise ConfigError(f"config.lr_schedule must be 'constant' or 'linear', got {cfg['lr_schedule']!r}")
     if cfg["view"] == "supersuit" and cfg["learning_agents"] != "all":
         raise ConfigError("config.view 'supersuit' trains every agent: set learning_agents: all")
-    if cfg["view"] == "follower" and not (isinstance(cfg["learning_agents"], str)
-                                          and cfg["learning_agents"] not in ("followers", "all")):
+    if cfg["view"] == "follower" and not (
+        isinstance(cfg["learning_agents"], str) and cfg["learning_agents"] not in ("followers", "all")
+    ):
         raise ConfigError("config.view 'follower' trains one agent: set learning_agents to one agent id")
     return cfg
 
@@ -182,24 +194,38 @@ def build_train_env(cfg: Mapping[str, Any], seed: int) -> Any:
     if view == "native":
         parts = [
             wrappers.FormationVecEnv(
-                cfg["scenario"], num_worlds=cfg["num_worlds"], learning_agents=cfg["learning_agents"],
-                policies=cfg["policies"], leader_policy=cfg["leader_policy"], policy_params=cfg["policy_params"],
-                **train_overrides(cfg, variant))
+                cfg["scenario"],
+                num_worlds=cfg["num_worlds"],
+                learning_agents=cfg["learning_agents"],
+                policies=cfg["policies"],
+                leader_policy=cfg["leader_policy"],
+                policy_params=cfg["policy_params"],
+                **train_overrides(cfg, variant),
+            )
             for variant in cfg["train_variants"]
         ]
         env = parts[0] if len(parts) == 1 else wrappers.ConcatVecEnv(parts)
     elif view == "supersuit":
         if len(cfg["train_variants"]) != 1:
             raise ConfigError("config.view 'supersuit' takes one train variant")
-        env = VecMonitor(wrappers.supersuit_vec_env(cfg["scenario"], cfg["num_worlds"],
-                                                    **train_overrides(cfg, cfg["train_variants"][0])))
+        env = VecMonitor(
+            wrappers.supersuit_vec_env(
+                cfg["scenario"], cfg["num_worlds"], **train_overrides(cfg, cfg["train_variants"][0])
+            )
+        )
     else:
         if len(cfg["train_variants"]) != 1:
             raise ConfigError("config.view 'follower' takes one train variant")
         env = wrappers.make_follower_vec_env(
-            cfg["num_worlds"], seed=seed, scenario=cfg["scenario"], agent=cfg["learning_agents"],
-            policies=cfg["policies"], leader_policy=cfg["leader_policy"], policy_params=cfg["policy_params"],
-            **train_overrides(cfg, cfg["train_variants"][0]))
+            cfg["num_worlds"],
+            seed=seed,
+            scenario=cfg["scenario"],
+            agent=cfg["learning_agents"],
+            policies=cfg["policies"],
+            leader_policy=cfg["leader_policy"],
+            policy_params=cfg["policy_params"],
+            **train_overrides(cfg, cfg["train_variants"][0]),
+        )
     env.seed(seed)
     if cfg["check_nan"]:
         env = VecCheckNan(env, raise_exception=True)
@@ -216,9 +242,16 @@ def build_model(cfg: Mapping[str, Any], env: Any, seed: int, log_dir: str | None
 
     cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
     kwargs = copy.deepcopy(dict(cfg["algo_kwargs"]))
+    if cfg["lr_schedule"] == "linear":
+        from stable_baselines3.common.utils import LinearSchedule
+
+        kwargs["learning_rate"] = LinearSchedule(float(kwargs.get("learning_rate", 3e-4)), 0.0, 1.0)
     if cfg["policy_features"] == "formation":
         scenario, ov = eval_scenario(cfg)
-        kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), **formation_policy_kwargs(scenario, **ov)}
+        kwargs["policy_kwargs"] = {
+            **kwargs.get("policy_kwargs", {}),
+            **formation_policy_kwargs(scenario, **ov),
+        }
     return cls("MlpPolicy", env, seed=seed, device="cpu", tensorboard_log=log_dir, verbose=0, **kwargs)
 
 
@@ -256,13 +289,25 @@ def _eval_callback_class() -> type:
             roles = resolve_learning_agents(agent_names(sc.n_robots), self.cfg["learning_agents"])
             rows = []
             for seed in self.cfg["eval"]["seeds"]:
-                summary = run_model_episode(self.model, scenario, seed, roles, self.cfg["policies"],
-                                            self.cfg["leader_policy"], self.cfg["policy_params"], True, **ov)
+                summary = run_model_episode(
+                    self.model,
+                    scenario,
+                    seed,
+                    roles,
+                    self.cfg["policies"],
+                    self.cfg["leader_policy"],
+                    self.cfg["policy_params"],
+                    True,
+                    **ov,
+                )
                 rows.append(episode_row("model", summary, roles, sc.task.goal is not None))
             s = summarise(rows)[0]
             self.eval_time += time.perf_counter() - t
-            rec = {"timesteps": int(self.num_timesteps), "wall_s": round(time.perf_counter() - self.t0, 2),
-                   **{k: s[k] for k in ("mde_mm", "max_mm", "collisions", "success", "return")}}
+            rec = {
+                "timesteps": int(self.num_timesteps),
+                "wall_s": round(time.perf_counter() - self.t0, 2),
+                **{k: s[k] for k in ("mde_mm", "max_mm", "collisions", "success", "return")},
+            }
             self.history.append(rec)
             for k in ("mde_mm", "max_mm", "collisions", "success", "return"):
                 self.logger.record(f"eval/{k}", rec[k])
@@ -294,8 +339,9 @@ def _eval_callback_class() -> type:
 # --------------------------------------------------------------------------------------------
 # train
 # --------------------------------------------------------------------------------------------
-def train(cfg: Mapping[str, Any], out_root: str | Path = "runs", progress_bar: bool = True,
-          final_eval: bool = True) -> dict[str, Any]:
+def train(
+    cfg: Mapping[str, Any], out_root: str | Path = "runs", progress_bar: bool = True, final_eval: bool = True
+) -> dict[str, Any]:
     """Train one model; returns the summary (also written to ``summary.json``)."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
@@ -312,25 +358,38 @@ def train(cfg: Mapping[str, Any], out_root: str | Path = "runs", progress_bar: b
     model = build_model(cfg, env, seed, str(out / "tb"))
     callbacks = []
     if cfg["checkpoint_every"]:
-        callbacks.append(CheckpointCallback(max(cfg["checkpoint_every"] // env.num_envs, 1),
-                                            str(out / "checkpoints"), name_prefix="model"))
+        callbacks.append(
+            CheckpointCallback(
+                max(cfg["checkpoint_every"] // env.num_envs, 1), str(out / "checkpoints"), name_prefix="model"
+            )
+        )
     every = int(cfg["eval"]["every_steps"])
     evaluator = _eval_callback_class()(cfg, out, every, float(cfg["wall_budget_s"]))
     callbacks.append(evaluator)
     t0 = time.perf_counter()
-    model.learn(int(cfg["total_steps"]), callback=CallbackList(callbacks), progress_bar=progress_bar,
-                tb_log_name="run")
+    model.learn(
+        int(cfg["total_steps"]),
+        callback=CallbackList(callbacks),
+        progress_bar=progress_bar,
+        tb_log_name="run",
+    )
     learn_s = time.perf_counter() - t0
     model.save(out / "final_model.zip")
     final = evaluator.evaluate() if final_eval and cfg["eval"]["seeds"] else None
     if final is not None and not (out / "best_model.zip").exists():
         model.save(out / "best_model.zip")
     summary = {
-        "name": cfg["name"], "seed": seed, "algo": cfg["algo"], "view": cfg["view"],
-        "num_envs": int(env.num_envs), "timesteps": int(model.num_timesteps),
-        "learn_wall_s": round(learn_s, 1), "eval_wall_s": round(evaluator.eval_time, 1),
+        "name": cfg["name"],
+        "seed": seed,
+        "algo": cfg["algo"],
+        "view": cfg["view"],
+        "num_envs": int(env.num_envs),
+        "timesteps": int(model.num_timesteps),
+        "learn_wall_s": round(learn_s, 1),
+        "eval_wall_s": round(evaluator.eval_time, 1),
         "steps_per_s": round(model.num_timesteps / max(learn_s - evaluator.eval_time, 1e-9), 1),
-        "stopped_by_budget": evaluator.stopped_by_budget, "final_eval": final,
+        "stopped_by_budget": evaluator.stopped_by_budget,
+        "final_eval": final,
         "best_mde_mm": evaluator.best if evaluator.history else None,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -365,8 +424,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--total-steps", type=int, default=None, help="override config.total_steps")
     ap.add_argument("--out", default="runs", help="output root (default runs/)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                    help="override config values, dotted keys (e.g. algo_kwargs.learning_rate=1e-4)")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override config values, dotted keys (e.g. algo_kwargs.learning_rate=1e-4)",
+    )
     args = ap.parse_args(argv)
     changes = _parse_set(args.set)
     if args.seed is not None:

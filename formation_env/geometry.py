@@ -417,8 +417,8 @@ _ONE_RAY = np.ones(1, dtype=np.complex128)
 
 
 def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarray | None, scene: Scene,
-           boxes: np.ndarray, include_robots: bool, details: bool,
-           precision: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+           boxes: np.ndarray, include_robots: bool, details: bool, precision: str,
+           reach: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Shared ray kernel.
 
     o: (B, N, G) complex origins x + iy; bore: (B, N, G) complex unit directions; ray_rot: (Rr,)
@@ -426,7 +426,10 @@ def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarra
     (Rr rays share each origin, e.g. the rays of a sonar cone). Returns the nearest distance over
     the Rr rays of each origin, (B, N, G), inf where nothing is hit within rmax[n] (rmax None: no
     cut-off, misses are inf or > 1e20); with ``details`` also |cos incidence| and the robot index
-    of that hit. For Rr == 1 this is simply the per-ray result.
+    of that hit. For Rr == 1 this is simply the per-ray result. ``reach`` (N,) [m], optional and
+    only used without ``details``: hits farther than reach[n] do not matter to the caller, so the
+    large-batch kernel may skip origin-shape pairs that cannot be hit within it (those then read
+    inf instead of a distance > reach; every distance <= reach is unchanged).
 
     Small problems run in one pass with complex arithmetic (few NumPy calls); large ones
     (>= _SOA_MIN_PAIRS ray-shape pairs) run in chunks of worlds with separate x/y arrays, the
@@ -444,7 +447,8 @@ def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarra
         dtype = _pick_dtype(precision, 0)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         if per_world * b >= _SOA_MIN_PAIRS:
-            dist, cos_inc, robot = _trace_soa(o, bore, ray_rot, scene, boxes, kinds, details, dtype, per_world)
+            dist, cos_inc, robot = _trace_soa(o, bore, ray_rot, scene, boxes, kinds, details, dtype, per_world,
+                                              None if details else reach)
         else:
             cdtype = np.complex64 if dtype is np.float32 else np.complex128
             prep = scene._prep_cache.get(dtype) or scene._prepared(dtype)
@@ -492,8 +496,8 @@ def _soa_prep(scene: Scene, dtype: type) -> dict[str, np.ndarray]:
 
 
 def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scene, boxes: np.ndarray,
-               kinds: tuple[int, ...], details: bool, dtype: type,
-               per_world: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+               kinds: tuple[int, ...], details: bool, dtype: type, per_world: int,
+               reach: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Large-batch ray kernel (see :func:`_trace`); results in the (B, N, G) layout."""
     b, n, g = bore.shape
     ox = np.ascontiguousarray(o.real.transpose(1, 2, 0), dtype=dtype)  # (N, G, B)
@@ -515,11 +519,17 @@ def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scen
     chunk = max(1, min(b, _SOA_CHUNK_ELEMENTS // per_world))
     dist = np.empty((n, g, b), dtype=dtype)
     wins: list[tuple[int, dict[str, np.ndarray]]] = []
+    cone = None
+    if reach is not None and not details:
+        half = float(np.max(np.abs(np.angle(ray_rot))))  # half-width [rad] of each origin's bundle of rays
+        cone = (np.asarray(reach, dtype=dtype).reshape(n, 1, 1), np.cos(half), np.sin(half))
 
     def work(b0: int) -> None:
         sl = slice(b0, min(b, b0 + chunk))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            res = _soa_chunk(ox[..., sl], oy[..., sl], dx[..., sl], dy[..., sl], prep, bx, sl, kinds, details)
+            prune = None if cone is None else (ux[..., sl], uy[..., sl]) + cone
+            res = _soa_chunk(ox[..., sl], oy[..., sl], dx[..., sl], dy[..., sl], prep, bx, sl, kinds, details,
+                             prune)
         dist[..., sl] = res[0]
         if details:
             wins.append((b0, res[1]))
@@ -552,12 +562,19 @@ def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scen
 
 def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, prep: dict[str, np.ndarray],
                bx: dict[str, np.ndarray], sl: slice, kinds: tuple[int, ...],
-               details: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+               details: bool, prune: tuple | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """One chunk of the large kernel: ox, oy (N, G, Bc); dx, dy (Rr, N, G, Bc), world axis innermost.
 
     Same per-type formulas as :func:`_trace_chunk`, written with separate x/y arrays. Returns the
     nearest distance (N, G, Bc) and, with ``details``, the winner's ray, type and per-type shape
     index arrays (N, G, Bc).
+
+    ``prune`` (no details only): (ux, uy, reach, cos_h, sin_h), the bundles' boresights (N, G, Bc),
+    reach (N, 1, 1) [m] and the cosine / sine of the bundles' half-width. The other robots' boxes
+    then get a conservative per-origin bounding-circle test (:func:`_cone_disk_keep`; a sonar
+    cone sees only a few of them); when it rules out most origin-box pairs, the same slab formula
+    runs only on the remaining ones (gathered with np.flatnonzero) and the others read inf.
+    (Tried for the ellipses and walls too: their dense formulas are cheaper than test + gather.)
     """
     ft = ox.dtype
     big, nbig, zero = ft.type(_BIG), ft.type(-_BIG), ft.type(0.0)
@@ -572,6 +589,16 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         return prep[name][:, None, None, None, sl]
 
     values: list[np.ndarray | None] = [None] * 5
+    if prune is not None:
+        ux, uy, reach, cos_h, sin_h = prune
+        ox, oy, dx, dy = (np.ascontiguousarray(a) for a in (ox, oy, dx, dy))
+        dxe, dye = dx[None], dy[None]
+        if kinds[4]:
+            bsl = {k: v[:, :, 0, sl] for k, v in bx.items()}  # (N-1, N, Bc)
+            keep = _cone_disk_keep(ox, oy, ux, uy, bx["x"][..., sl], bx["y"][..., sl],
+                                   np.hypot(bx["hl"][..., sl], bx["hw"][..., sl]), reach, cos_h, sin_h)
+            values[4] = _sparse(keep, S("ZB", (n - 1, rr, n, g, bc), ft), _box_sparse, ox, oy, dx, dy,
+                                [bsl[k] for k in ("x", "y", "c", "s", "hl", "hw")], big, per_robot=True)
     if kinds[0]:  # circles
         so, sr = (kinds[0], n, g, bc), (kinds[0], rr, n, g, bc)
         wx = np.subtract(o4("cx"), ox, out=S("C0", so, ft))
@@ -594,7 +621,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
             np.multiply(t, np.greater(cc, zero)[:, None], out=t)
         values[0] = t
 
-    if kinds[1]:  # ellipses in their unit-circle frames
+    if kinds[1] and values[1] is None:  # ellipses in their unit-circle frames
         so, sr = (kinds[1], n, g, bc), (kinds[1], rr, n, g, bc)
         rx = np.subtract(o4("ex"), ox, out=S("E0", so, ft))
         ry = np.subtract(o4("ey"), oy, out=S("E1", so, ft))
@@ -657,7 +684,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.multiply(t_exit, big, out=t_exit)
         values[2] = np.maximum(t, t_exit, out=t)
 
-    if kinds[3]:  # segments
+    if kinds[3] and values[3] is None:  # segments
         so, sr = (kinds[3], n, g, bc), (kinds[3], rr, n, g, bc)
         w0x = np.subtract(o4("x0"), ox, out=S("S0", so, ft))
         w0y = np.subtract(o4("y0"), oy, out=S("S1", so, ft))
@@ -680,7 +707,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.maximum(t, c1, out=t)
         values[3] = np.maximum(t, c0, out=t)
 
-    if kinds[4]:  # the other robots' boxes (slot m: robot (n + 1 + m) % N), slab test in each box frame
+    if kinds[4] and values[4] is None:  # the other robots' boxes (slot m: robot (n + 1 + m) % N), slab test
         so, sr = (n - 1, n, g, bc), (n - 1, rr, n, g, bc)
         c, s = bx["c"][..., sl], bx["s"][..., sl]  # (N-1, N, 1, Bc)
         rx = np.subtract(ox, bx["x"][..., sl], out=S("B0", so, ft))
@@ -742,6 +769,82 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
     if kinds[4]:  # box slot m of robot n is robot (n + 1 + m) % N
         win["k4"] = (win["k4"] + 1 + np.arange(n)[:, None, None]) % n
     return t, win
+
+
+_PRUNE_MARGIN = 1e-3  # [m] slack of the conservative pruning tests (float32 rounding is ~1e-6 m)
+_PRUNE_MAX_FRACTION = 0.5  # origin-shape pairs kept above which the dense formulas are cheaper
+
+
+def _cone_disk_keep(ox: np.ndarray, oy: np.ndarray, ux: np.ndarray, uy: np.ndarray, cx: np.ndarray,
+                    cy: np.ndarray, rad: np.ndarray, reach: np.ndarray, cos_h: float, sin_h: float) -> np.ndarray:
+    """Whether a ray of the bundle from o (rays within the half-width h of the unit boresight u)
+    can meet the disc (c, rad) within ``reach``: False only where none can (conservative).
+
+    From outside, a ray meets the disc only if its angle to v = c - o is at most
+    beta = asin(rad / |v|), so u . v >= |v| cos(h + beta) = cos(h) sqrt(|v|^2 - rad^2) - sin(h) rad.
+    """
+    r = rad * (1.0 + 1e-4) + _PRUNE_MARGIN
+    r2 = r * r
+    vx, vy = cx - ox, cy - oy
+    d2 = vx * vx + vy * vy
+    proj = ux * vx + uy * vy
+    lim = np.sqrt(np.maximum(d2 - r2, 0.0))
+    lim *= cos_h
+    lim -= sin_h * r + _PRUNE_MARGIN
+    keep = proj >= lim
+    keep &= d2 <= (reach + r) ** 2
+    keep |= d2 <= r2
+    return keep
+
+
+def _sparse(keep: np.ndarray, out: np.ndarray, kernel: Callable[..., np.ndarray], ox: np.ndarray, oy: np.ndarray,
+            dx: np.ndarray, dy: np.ndarray, params: list[np.ndarray], big: np.generic,
+            per_robot: bool = False) -> np.ndarray | None:
+    """Run ``kernel`` on the origin-shape pairs where ``keep`` (K, N, G, Bc); others read inf in
+    ``out`` (K, Rr, N, G, Bc). None (nothing done) when more than _PRUNE_MAX_FRACTION are kept.
+
+    ox, oy (N, G, Bc) and dx, dy (Rr, N, G, Bc) contiguous; params: shape parameters (K, Bc), or
+    (K, N, Bc) with ``per_robot`` (the boxes' slots).
+    """
+    flat = np.flatnonzero(keep)
+    if flat.size > _PRUNE_MAX_FRACTION * keep.size:
+        return None
+    kk, n, g, bc = keep.shape
+    rr = dx.shape[0]
+    no = n * g * bc
+    out.fill(np.inf)
+    if flat.size:
+        k, oi = np.divmod(flat, no)
+        pi = k * bc + oi % bc
+        if per_robot:
+            pi += (k * (n - 1) + oi // (g * bc)) * bc
+        sel = [np.ascontiguousarray(p).reshape(-1).take(pi) for p in params]
+        t = kernel(ox.reshape(-1).take(oi), oy.reshape(-1).take(oi), dx.reshape(rr, no).take(oi, axis=1),
+                   dy.reshape(rr, no).take(oi, axis=1), *sel, big)  # (Rr, M)
+        pos = k * (rr * no) + oi
+        flat_out = out.reshape(-1)
+        for r in range(rr):
+            flat_out.put(pos + r * no, t[r])
+    return out
+
+
+def _box_sparse(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, bxx: np.ndarray,
+                bxy: np.ndarray, c: np.ndarray, s: np.ndarray, hl: np.ndarray, hw: np.ndarray,
+                big: np.generic) -> np.ndarray:
+    """The box slab formula of :func:`_soa_chunk` (same operations) on gathered pairs."""
+    rx, ry = ox - bxx, oy - bxy
+    u = c * rx + s * ry
+    w = c * ry - s * rx
+    lu, hu = np.negative(hl) - u, hl - u
+    lw, hw = np.negative(hw) - w, hw - w
+    du = np.reciprocal(c * dx + s * dy)
+    dw = np.reciprocal(c * dy - s * dx)
+    a1, a2 = lu * du, hu * du
+    b1, b2 = lw * dw, hw * dw
+    t = np.fmax(np.fmin(a1, a2), np.fmin(b1, b2))
+    t_exit = np.fmin(np.fmax(a1, a2), np.fmax(b1, b2))
+    t = np.maximum(t, 0.0)
+    return np.maximum(t, (t - t_exit) * big)
 
 
 _OWN_CACHE: dict[tuple[int, type], np.ndarray] = {}
@@ -1189,6 +1292,8 @@ _FACE_DIRS = np.array([1, 1j, -1, -1j])  # box face normals in the body frame: f
 _ELLIPSE_POLYGON = 128  # vertices of the circumscribed polygon used for few corner-ellipse pairs
 _ELLIPSE_POLYGON_MAX_CORNERS = 256  # more corner-ellipse pairs than this (per chunk): Newton instead
 _CLEARANCE_CHUNK = 1 << 17  # candidate-direction elements per chunk of worlds
+_BROAD_MIN_BOXES = 64  # boxes per chunk from which segment / ellipse clearances use a broad phase
+_BROAD_MARGIN = 1e-6  # [m] slack on the broad-phase bounds (covers their rounding)
 _NEXT4 = np.array([1, 2, 3, 0])
 _FACE_AXIS = np.array([False, True, False, True])[:, None, None, None]  # faces whose normal is the body's y
 _TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -1214,10 +1319,13 @@ class _Obstacles:
     """
 
     def __init__(self, circles: np.ndarray, ellipses: np.ndarray, seg: tuple[np.ndarray, np.ndarray],
-                 poly: tuple[np.ndarray, np.ndarray], epoly: np.ndarray, iterations: int) -> None:
+                 poly: tuple[np.ndarray, np.ndarray], epoly: np.ndarray, iterations: int,
+                 edges: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.circles, self.ellipses, self.seg, self.poly, self.epoly = circles, ellipses, seg, poly, epoly
-        self.epoly_edge = epoly[np.r_[1:epoly.shape[0], 0]] - epoly
-        self.epoly_edge2 = (self.epoly_edge * np.conj(self.epoly_edge)).real
+        if edges is None:
+            edge = epoly[np.r_[1:epoly.shape[0], 0]] - epoly
+            edges = (edge, (edge * np.conj(edge)).real)
+        self.epoly_edge, self.epoly_edge2 = edges
         self.iterations = iterations
 
     @staticmethod
@@ -1242,7 +1350,8 @@ class _Obstacles:
 
     def take(self, sl: slice) -> _Obstacles:
         return _Obstacles(self.circles[sl], self.ellipses[sl], (self.seg[0][:, sl], self.seg[1][:, sl]),
-                          (self.poly[0][:, sl], self.poly[1][:, sl]), self.epoly[:, sl], self.iterations)
+                          (self.poly[0][:, sl], self.poly[1][:, sl]), self.epoly[:, sl], self.iterations,
+                          (self.epoly_edge[:, sl], self.epoly_edge2[:, sl]))
 
 
 def _box_frame(boxes: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -1301,6 +1410,30 @@ def _box_box_gap(ci: np.ndarray, roti: np.ndarray, hli: np.ndarray, hwi: np.ndar
     return np.where(overlap, 0.0, np.fmax.reduce(sep, axis=0, initial=0.0)), overlap
 
 
+def _box_box_gap_vertex(ci: np.ndarray, roti: np.ndarray, hli: np.ndarray, hwi: np.ndarray, ki: np.ndarray,
+                        cj: np.ndarray, rotj: np.ndarray, hlj: np.ndarray, hwj: np.ndarray,
+                        kj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Same as :func:`_box_box_gap` by a cheaper exact route (equal up to rounding).
+
+    Overlap by the separating-axis test on the 4 face normals; otherwise the distance between two
+    disjoint convex polygons is attained at a vertex of one of them, so it is the smallest
+    corner-to-box distance over the 4 corners of each box seen in the other box's frame.
+    """
+    rel = np.conj(roti) * rotj  # box j's rotation in box i's frame
+    d = cj - ci
+    di, dj = d * np.conj(roti), d * np.conj(rotj)  # centre offset in the frames of i and j
+    ar, ai = np.abs(rel.real), np.abs(rel.imag)
+    sep = np.stack([np.abs(di.real) - hli - hlj * ar - hwj * ai, np.abs(di.imag) - hwi - hlj * ai - hwj * ar,
+                    np.abs(dj.real) - hlj - hli * ar - hwi * ai, np.abs(dj.imag) - hwj - hli * ai - hwi * ar])
+    overlap = ~np.any(sep > 0.0, axis=0)
+    qj = (kj - ci) * np.conj(roti)  # corners of j in the frame of i (4,) + shape
+    qi = (ki - cj) * np.conj(rotj)
+    dist = np.minimum(
+        np.hypot(np.maximum(np.abs(qj.real) - hli, 0.0), np.maximum(np.abs(qj.imag) - hwi, 0.0)).min(axis=0),
+        np.hypot(np.maximum(np.abs(qi.real) - hlj, 0.0), np.maximum(np.abs(qi.imag) - hwj, 0.0)).min(axis=0))
+    return np.where(overlap, 0.0, dist), overlap
+
+
 def _box_point_sdf(q: np.ndarray, hl: np.ndarray, hw: np.ndarray) -> np.ndarray:
     """Signed distance from points q (complex, box frame) to the box [-hl, hl] x [-hw, hw]."""
     dx, dy = np.abs(q.real) - hl, np.abs(q.imag) - hw
@@ -1332,9 +1465,15 @@ def _box_segment_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndar
 
 
 def _box_ellipse_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndarray, corners: np.ndarray,
-                     obs: _Obstacles) -> np.ndarray:
-    """(B, N, Ke) distances between boxes (B, N) and ellipses, 0 where they overlap."""
-    e = obs.ellipses  # (B, 1, Ke, 5)
+                     obs: _Obstacles, newton: bool | None = None, e: np.ndarray | None = None) -> np.ndarray:
+    """(B, N, Ke) distances between boxes (B, N) and ellipses, 0 where they overlap.
+
+    ``newton``: corner distances by Newton (True) or the circumscribed polygon (False); None picks
+    the polygon for at most _ELLIPSE_POLYGON_MAX_CORNERS corner-ellipse pairs. ``e``: ellipse
+    parameters (B, N or 1, Ke, 5) to use instead of ``obs.ellipses`` (Newton only).
+    """
+    if e is None:
+        e = obs.ellipses  # (B, 1, Ke, 5)
     ce = e[..., 0] + 1j * e[..., 1]
     erot = np.exp(1j * e[..., 4])
     ea, eb = e[..., 2], e[..., 3]
@@ -1360,7 +1499,9 @@ def _box_ellipse_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndar
     gap = rel.real - hn
     d_face = np.where((gap >= 0.0) & (np.abs(rel.imag) <= ht), gap, np.inf).min(axis=0)
     # corners: distance to the ellipse
-    if local.size <= _ELLIPSE_POLYGON_MAX_CORNERS:
+    if newton is None:
+        newton = local.size > _ELLIPSE_POLYGON_MAX_CORNERS
+    if not newton:
         poly, pe, pe2 = obs.epoly[:, None], obs.epoly_edge[:, None], obs.epoly_edge2[:, None]  # (V, 1, B, 1, Ke)
         w = local[None] - poly
         s = np.minimum(np.maximum((np.conj(pe) * w).real / pe2, 0.0), 1.0)
@@ -1369,6 +1510,58 @@ def _box_ellipse_gap(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndar
     else:
         d_corner = point_ellipse_distance(local.real, local.imag, ea, eb, obs.iterations).min(axis=0)
     return np.where(overlap, 0.0, np.maximum(np.minimum(d_corner, d_face), 0.0))
+
+
+def _broad_phase(c: np.ndarray, rot: np.ndarray, hl: np.ndarray, hw: np.ndarray, corners: np.ndarray,
+                 obs: _Obstacles, best: np.ndarray) -> np.ndarray:
+    """Fold the exact segment and ellipse distances (Newton corners) into ``best`` (B, N).
+
+    Bounding circles give for each box-shape pair a lower bound (circumscribed disc of the box vs
+    the segment / the ellipse's circumscribed disc) and an upper bound (inscribed disc of the box
+    vs the segment / a point of the ellipse at distance min(a, b) from its centre). A pair whose
+    lower bound exceeds the smallest upper bound of its box (or the box's exact circle / polygon
+    distance in ``best``) cannot be the minimum, so the exact distances, with the same formulas
+    as the full path, are computed only for the other pairs (gathered with np.nonzero).
+    """
+    c3 = c[..., None]  # (B, N, 1)
+    r_out = np.hypot(hl, hw)[..., None]
+    r_in = np.minimum(hl, hw)[..., None]
+    bound = best
+    lower: list[np.ndarray | None] = [None, None]
+    if obs.seg[0].shape[-1]:
+        p0, p1 = obs.seg[0][0], obs.seg[0][1]  # (B, 1, Ks)
+        e = p1 - p0
+        w = c3 - p0
+        t = np.minimum(np.maximum((np.conj(e) * w).real / np.maximum((e * np.conj(e)).real, 1e-300), 0.0), 1.0)
+        w -= t * e
+        dc = np.sqrt((w * np.conj(w)).real)  # centre to segment (B, N, Ks)
+        lower[0] = dc - r_out
+        bound = np.minimum(bound, np.maximum(dc - r_in, 0.0).min(axis=-1))
+    if obs.ellipses.shape[2]:
+        el = obs.ellipses  # (B, 1, Ke, 5)
+        dc = np.hypot(c3.real - el[..., 0], c3.imag - el[..., 1])  # centre to centre (B, N, Ke)
+        ea, eb = el[..., 2], el[..., 3]
+        lower[1] = dc - np.maximum(ea, eb) - r_out
+        bound = np.minimum(bound, np.maximum(dc - np.minimum(ea, eb) - r_in, 0.0).min(axis=-1))
+    thr = (bound + _BROAD_MARGIN)[..., None]
+    if lower[0] is not None:
+        bi, ni, ki = np.nonzero(lower[0] <= thr)
+        p0, p1 = obs.seg[0][0][bi, 0, ki], obs.seg[0][1][bi, 0, ki]
+        sub = (bi, ni)
+        gap = _box_segment_gap(c[sub][:, None, None], rot[sub][:, None, None], hl[sub][:, None, None],
+                               hw[sub][:, None, None], p0[:, None, None], p1[:, None, None])
+        full = np.full(lower[0].shape, np.inf)
+        full[bi, ni, ki] = gap.reshape(-1)
+        best = np.minimum(best, full.min(axis=-1))
+    if lower[1] is not None:
+        bi, ni, ki = np.nonzero(lower[1] <= thr)
+        sub = (bi, ni)
+        gap = _box_ellipse_gap(c[sub][:, None], rot[sub][:, None], hl[sub][:, None], hw[sub][:, None],
+                               corners[:, bi, ni][..., None], obs, True, obs.ellipses[bi, 0, ki][:, None, None])
+        full = np.full(lower[1].shape, np.inf)
+        full[bi, ni, ki] = gap.reshape(-1)
+        best = np.minimum(best, full.min(axis=-1))
+    return best
 
 
 def _clearance_chunk(boxes: np.ndarray, obs: _Obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1380,19 +1573,24 @@ def _clearance_chunk(boxes: np.ndarray, obs: _Obstacles) -> tuple[np.ndarray, np
         cc = obs.circles  # (B, 1, Kc, 3)
         q = (cc[..., 0] + 1j * cc[..., 1] - c3) * np.conj(rot3)
         best = np.minimum(best, np.maximum(_box_point_sdf(q, hl3, hw3) - cc[..., 2], 0.0).min(axis=-1))
-    if obs.seg[0].shape[-1]:
-        gap = _box_segment_gap(c3, rot3, hl3, hw3, obs.seg[0][0], obs.seg[0][1])
-        best = np.minimum(best, gap.min(axis=-1))
     if obs.poly[0].shape[-1]:
         gap = _box_convex_gap(c3, rot3, hl3, hw3, corners[..., None], *obs.poly)[0]
         best = np.minimum(best, gap.min(axis=-1))
-    if obs.ellipses.shape[2]:
-        best = np.minimum(best, _box_ellipse_gap(c, rot, hl, hw, corners, obs).min(axis=-1))
+    newton = 4 * c.size * obs.ellipses.shape[2] > _ELLIPSE_POLYGON_MAX_CORNERS
+    if c.size >= _BROAD_MIN_BOXES and (obs.ellipses.shape[2] == 0 or newton):
+        best = _broad_phase(c, rot, hl, hw, corners, obs, best)
+    else:
+        if obs.seg[0].shape[-1]:
+            gap = _box_segment_gap(c3, rot3, hl3, hw3, obs.seg[0][0], obs.seg[0][1])
+            best = np.minimum(best, gap.min(axis=-1))
+        if obs.ellipses.shape[2]:
+            best = np.minimum(best, _box_ellipse_gap(c, rot, hl, hw, corners, obs, newton).min(axis=-1))
     n = boxes.shape[1]
     if n < 2:
         return best, np.zeros((boxes.shape[0], 0)), np.zeros((boxes.shape[0], 0), dtype=bool)
     iu, ju = _triu(n)
-    d, o = _box_box_gap(c[:, iu], rot[:, iu], hl[:, iu], hw[:, iu], corners[:, :, iu],
+    gap = _box_box_gap_vertex if c.size >= _BROAD_MIN_BOXES else _box_box_gap
+    d, o = gap(c[:, iu], rot[:, iu], hl[:, iu], hw[:, iu], corners[:, :, iu],
                         c[:, ju], rot[:, ju], hl[:, ju], hw[:, ju], corners[:, :, ju])
     return best, d, o
 

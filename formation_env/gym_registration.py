@@ -8,7 +8,7 @@ id                                     what it is
                                        ``trajectory-leader``; the other four followers run ``cartesian``
 ``formation_env/FujimoriFollower-v0``  ``fujimori2018_large_obstacle``: ``follower_0`` learns from its
                                        sonars and odometry only (no goal in the observation); the leader
-                                       runs ``goal-seeker``, ``follower_1`` runs ``navigator``
+                                       runs ``navigator-leader``, ``follower_1`` runs ``navigator``
 =====================================  ==================================================================
 
 Every keyword of :class:`~formation_env.wrappers.FollowerEnv` can be passed to
@@ -39,7 +39,7 @@ ENV_IDS: dict[str, dict[str, Any]] = {
     "formation_env/FujimoriFollower-v0": {
         "scenario": "fujimori2018_large_obstacle",
         "agent": "follower_0",
-        "leader_policy": "goal-seeker",
+        "leader_policy": "navigator-leader",
         "policies": "navigator",
         "observation": {"include_pose": True, "include_goal": False, "include_leader_broadcast": False},
     },

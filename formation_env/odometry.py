@@ -343,7 +343,15 @@ class OdometryParams:
             "src_index": self.pose_source.copy(),
             "uniform": int(self.pose_source[0]) if np.all(self.pose_source == self.pose_source[0]) else -1,
             "any_gt": bool(np.any(self.pose_source == 0)),
+            "q_diag": np.asarray(self.ekf_process_noise) * dt,
+            "ft0_flat": ft0.reshape(36),
         }
+        # all robots share r and b: the per-robot constant matrices collapse to one 2-D matrix, so
+        # their products run as one BLAS call on the flat (B*N, .) arrays
+        c["same_geom"] = bool(np.all(r == r[0]) and np.all(b == b[0]))
+        c["m2_t0"] = np.ascontiguousarray(c["m2_t"][0])
+        c["r_map0"] = np.ascontiguousarray(r_map[0])
+        c["r_const0"] = np.ascontiguousarray(r_const[0])
         if len(self._cache) > 8:
             self._cache.clear()
         self._cache[dt] = c
@@ -466,6 +474,23 @@ def _accel_update(
     return x, p, np.zeros(gain_t.shape), rp
 
 
+def _per_robot(a: np.ndarray, mat: np.ndarray, mat0: np.ndarray, same: bool, n: int) -> np.ndarray:
+    """Flat (M, k) rows times per-robot (n, k, l) constant matrices -> (M, l); M = B * n.
+
+    With ``same`` (all robots share the matrix ``mat0``) this is a single 2-D BLAS product.
+    """
+    if same:
+        return a @ mat0
+    m, k = a.shape
+    return (a.reshape(m // n, n, 1, k) @ mat).reshape(m, mat.shape[-1])
+
+
+# flat (row-major) indices into a 6x6 matrix: the (v, omega, bias) block; the heading-dependent
+# entries of the transposed arc Jacobian (F^T[2, 0:2], F^T[4, 0:2], F^T[3, 0:2])
+_BB_FLAT = np.array([21, 22, 23, 27, 28, 29, 33, 34, 35])
+_FT_FLAT = np.array([12, 13, 24, 25, 18, 19])
+
+
 def step_estimator(
     params: OdometryParams,
     state: EstimatorState,
@@ -495,103 +520,148 @@ def step_estimator(
     if u.shape != state.velocity_estimate.shape:
         raise ConfigError(f"step_estimator.true_velocity: shape {u.shape}, expected {state.velocity_estimate.shape}")
     c = params._constants(dt)
-    sn = rng.standard_normal(u.shape[:-1] + (N_NOISE_STEP,)) * c["nscale"]
+    shape = u.shape[:-1]  # (B, N)
+    n = shape[-1]
+    m = u.size // 2  # B * N; everything below runs on flat (B*N, .) arrays (fewer, faster loops)
+    big = m > _BIG_BATCH
+    same = c["same_geom"]
+    sn = rng.standard_normal(shape + (N_NOISE_STEP,)).reshape(m, N_NOISE_STEP) * c["nscale"]
+    uf = u.reshape(m, 2)
 
     # --- encoders: true wheel speeds, slip + noise
-    bias = state.gyro_bias + sn[..., 4]
-    vw = u[..., 0:1] * u[..., 1:2]
-    ud = np.concatenate((u, u - prev_true_velocity, bias[..., None], vw), axis=-1)  # v, w, dv, dw, bias, vw
+    bias = state.gyro_bias.reshape(m) + sn[:, 4]
+    vw = uf[:, 0:1] * uf[:, 1:2]
+    dv = uf - prev_true_velocity.reshape(m, 2)
+    ud = np.concatenate((uf, dv, bias[:, None], vw), axis=1)  # v, w, dv, dw, bias, v w
     kappa = np.minimum(np.abs(ud) @ c["slip"], params.slip_std)  # slip_std * slip intensity
     s2 = kappa * kappa + params.wheel_noise_rel**2  # relative wheel-speed variance this step
-    phi = (u[..., None, :] @ state.wheel_map)[..., 0, :]
-    phi = phi * (1.0 + np.sqrt(s2)[..., None] * sn[..., 0:2]) + sn[..., 2:4]
+    wm = state.wheel_map.reshape(m, 2, 2)
+    phi = np.einsum("mi,mij->mj", uf, wm) if big else (uf[:, None, :] @ wm)[:, 0, :]
+    phi *= 1.0 + np.sqrt(s2)[:, None] * sn[:, 0:2]
+    phi += sn[:, 2:4]
 
     # --- IMU: (omega + bias, dv/dt, v omega) + noise
-    imu = ud @ c["imu_map"] + sn[..., 5:8]
+    imu = ud @ c["imu_map"] + sn[:, 5:8]
 
     # --- EKF update. The measurements (phi_left, phi_right, gyro) with independent noise are mapped
     # to z' = (wheel v, wheel omega, gyro - wheel omega), so that H = [e_v, e_omega, e_bias] and the
     # innovation covariance S stays well conditioned when the noise is tiny; R' = cov(z').
-    x = state.ekf_mean
-    m = x.size // K_STATE  # B * N; the covariance algebra runs on flat (B*N, ., .) stacks (faster)
+    x = state.ekf_mean.reshape(m, K_STATE)
     p = state.ekf_cov.reshape(m, K_STATE, K_STATE)
-    zp = (phi[..., None, :] @ c["m2_t"])[..., 0, :]
-    zp[..., 2] += imu[..., 0]
-    y = zp - x[..., 3:]
+    pf = p.reshape(m, K_STATE * K_STATE)
+    zp = _per_robot(phi, c["m2_t"], c["m2_t0"], same, n)
+    zp[:, 2] += imu[:, 0]
+    y = zp - x[:, 3:]
     # R' = M diag(r_left, r_right, r_gyro) M^T; wheel variance r_i = (s^2 + radius_error_std^2) phi_i^2
     # + (track_error_std (phi_r - phi_l))^2 / 2 + wheel_noise_abs^2 (white noise, slip, stand-ins for the
     # systematic radius and track errors); q = (phi_l^2, phi_r^2, (track_error_std (phi_r - phi_l))^2 / 2)
     q = phi @ c["q_map"]
     q *= q
-    q *= (s2 + params.radius_error_std**2)[..., None] * c["q_mask"] + c["q_one"]
-    rp = ((q[..., None, :] @ c["r_map"]) + c["r_const"]).reshape(m, 3, 3)
-    s = p[:, 3:, 3:] + rp
-    sf = s.reshape(m, 9)
-    t = sf[:, _ADJ_INDEX]
-    t = t[:, 0:2, :] * t[:, 2:4, :]
-    adj = t[:, 0, :] - t[:, 1, :]  # adjugate of S
-    det = sf[:, None, 0:3] @ adj[:, 0::3, None]  # (m,1,1)
-    gain_t = (adj.reshape(m, 3, 3) @ p[:, 3:, :]) / det  # K^T (m,3,6)
-    x = x + (y.reshape(m, 1, 3) @ gain_t).reshape(x.shape)
+    q[:, 0:2] *= (s2 + params.radius_error_std**2)[:, None]
+    rpf = _per_robot(q, c["r_map"], c["r_map0"], same, n)
+    rpf.reshape(m // n, n, 9)[...] += c["r_const"].reshape(n, 9)
+    if big:  # closed-form inverse of the symmetric S = P_bb + R' on (M,) columns
+        s00, s01, s02, s11, s12, s22 = (pf[:, _BB_FLAT[i]] + rpf[:, i] for i in (0, 1, 2, 4, 5, 8))
+        a00 = s11 * s22 - s12 * s12
+        a01 = s02 * s12 - s01 * s22
+        a02 = s01 * s12 - s02 * s11
+        rdet = 1.0 / (s00 * a00 + s01 * a01 + s02 * a02)
+        adj = np.empty((m, 9))
+        for k, a in enumerate((a00, a01, a02, a01, s00 * s22 - s02 * s02, s01 * s02 - s00 * s12)):
+            np.multiply(a, rdet, out=adj[:, k])
+        np.multiply(adj[:, 2], 1.0, out=adj[:, 6])
+        np.multiply(adj[:, 5], 1.0, out=adj[:, 7])
+        np.multiply(s00 * s11 - s01 * s01, rdet, out=adj[:, 8])
+    else:
+        sf = pf[:, _BB_FLAT] + rpf  # S = P_bb + R' (flattened 3x3)
+        t = sf[:, _ADJ_INDEX]
+        t = t[:, 0:2, :] * t[:, 2:4, :]
+        adj = t[:, 0, :] - t[:, 1, :]  # adjugate of S
+        adj /= (sf[:, None, 0:3] @ adj[:, 0::3, None])[:, 0]  # S^-1 = adj / det
+    gain_t = adj.reshape(m, 3, 3) @ p[:, 3:, :]  # K^T (m,3,6)
+    x = x + (np.einsum("mi,mij->mj", y, gain_t) if big else (y[:, None, :] @ gain_t)[:, 0, :])
+    rp = rpf.reshape(m, 3, 3)
     if params.ekf_use_accel:
-        x, p, gain_t, rp = _accel_update(x.reshape(m, K_STATE), p, gain_t, rp, imu[..., 2].reshape(m), c)
-        x = x.reshape(zp.shape[:-1] + (K_STATE,))
+        x, p, gain_t, rp = _accel_update(x, p, gain_t, rp, imu[:, 2], c)
 
-    # --- odometry and EKF pose along their arcs (stacked on axis -2: 0 odometry, 1 EKF)
-    pose2 = np.concatenate((state.odom_pose[..., None, :], x[..., None, 0:3]), axis=-2)
-    vel2 = np.concatenate((zp[..., None, 0:2], x[..., None, 3:5]), axis=-2)
+    # --- odometry and EKF pose along their arcs (stacked on axis 1: 0 odometry, 1 EKF)
+    pose2 = np.concatenate((state.odom_pose.reshape(m, 1, 3), x[:, None, 0:3]), axis=1)
+    vel2 = np.concatenate((zp[:, None, 0:2], x[:, None, 3:5]), axis=1)
     half = vel2[..., 1] * (0.5 * dt)
     ha = np.abs(half) + 1e-300
     dtch = np.sin(ha) / ha * dt  # dt * sin(h) / h
     dist = vel2[..., 0] * dtch
     mid = pose2[..., 2] + half
-    cs = np.cos(mid[..., None] + c["off2"])  # cos, sin of the mid heading
+    if big:
+        cs = np.empty((m, 2, 2))
+        np.cos(mid, out=cs[..., 0])
+        np.sin(mid, out=cs[..., 1])
+    else:
+        cs = np.cos(mid[..., None] + c["off2"])  # cos, sin of the mid heading
     step = dist[..., None] * cs  # (dx, dy)
-    new2 = np.empty_like(pose2)
-    new2[..., 0:2] = pose2[..., 0:2] + step
+    new2 = np.empty((m, 2, 3))
+    np.add(pose2[..., 0:2], step, out=new2[..., 0:2])
     new2[..., 2] = (mid + half + np.pi) % _TWO_PI - np.pi
-    xn = np.concatenate((new2[..., 1, :], x[..., 3:]), axis=-1)
+    xn = np.concatenate((new2[:, 1], x[:, 3:]), axis=1)
     new2.flags.writeable = False  # odom_pose and estimate may be views of it
 
     # --- EKF covariance: Joseph form and propagation in one, P <- G P G^T + (F K) R' (F K)^T + Q with
     # G = F (I - K H); F is the arc Jacobian at the updated mean (built transposed, all contiguous).
-    ft = np.empty(p.shape)
-    ft[:] = c["ft0"]
-    ft[:, 2::2, 0:2] = (step[..., 1, None, ::-1] * c["perp"]).reshape(m, 2, 2)  # (1, dt/2) d (-sin, cos)
-    ft[:, 3, 0:2] = (dtch[..., 1, None] * cs[..., 1, :]).reshape(m, 2)  # dt chord (cos, sin)
-    fk_t = gain_t @ ft  # (F K)^T
-    g_t = ft
+    # [G^T; (F K)^T] is built in one (M, 9, 6) buffer: P_new = [G, F K] [P G^T; R' (F K)^T]
+    lt = np.empty((m, 9, K_STATE))
+    ltf = lt.reshape(m, 9 * K_STATE)
+    ltf[:, :36] = c["ft0_flat"]
+    # F^T[2, 0:2], F^T[4, 0:2] = (1, dt/2) d (-sin, cos); F^T[3, 0:2] = dt chord (cos, sin)
+    if big:  # (M,) columns: no loops over tiny inner dimensions
+        sx, sy = step[:, 1, 0], step[:, 1, 1]
+        np.negative(sy, out=ltf[:, 12])
+        ltf[:, 13] = sx
+        np.multiply(sy, -0.5 * dt, out=ltf[:, 24])
+        np.multiply(sx, 0.5 * dt, out=ltf[:, 25])
+        np.multiply(cs[:, 1, 0], dtch[:, 1], out=ltf[:, 18])
+        np.multiply(cs[:, 1, 1], dtch[:, 1], out=ltf[:, 19])
+    else:
+        np.multiply(step[:, 1, None, ::-1], c["perp"], out=lt[:, 2:5:2, 0:2])
+        np.multiply(cs[:, 1], dtch[:, 1, None], out=lt[:, 3, 0:2])
+    g_t = lt[:, :6]
+    fk_t = lt[:, 6:]
+    np.matmul(gain_t, g_t, out=fk_t)  # (F K)^T
     g_t[:, 3:, :] -= fk_t
-    g = np.swapaxes(g_t, -1, -2)
-    fk = np.swapaxes(fk_t, -1, -2)
-    if m > _BIG_BATCH:  # batched matmul is several times slower with a transposed operand
-        g = np.ascontiguousarray(g)
-        fk = np.ascontiguousarray(fk)
-    p = g @ p @ g_t + fk @ rp @ fk_t
-    p_sym = p + np.swapaxes(p, -1, -2)
-    p_sym *= 0.5
-    p_sym += c["q_dt"]
-    p_sym = p_sym.reshape(state.ekf_cov.shape)
+    nn = np.empty((m, 9, K_STATE))
+    np.matmul(p, g_t, out=nn[:, :6])
+    np.matmul(rp, fk_t, out=nn[:, 6:])
+    raw = np.swapaxes(lt, -1, -2) @ nn
+    w = raw + np.swapaxes(raw, -1, -2)
+    w *= 0.5
+    wf = w.reshape(m, K_STATE * K_STATE)
+    if big:
+        for k in range(K_STATE):
+            wf[:, 7 * k] += c["q_diag"][k]
+    else:
+        wf[:, ::7] += c["q_diag"]
+    p_sym = w.reshape(state.ekf_cov.shape)
 
-    odom = new2[..., 0, :]
+    odom = new2[:, 0].reshape(shape + (3,))
     uniform = c["uniform"]
     if uniform == 0:
         estimate = true_pose.copy()
     elif uniform == 1:
         estimate = odom
     elif uniform == 2:
-        estimate = new2[..., 1, :]
+        estimate = new2[:, 1].reshape(shape + (3,))
     else:
-        estimate = np.concatenate((true_pose[..., None, :], new2), axis=-2)[:, c["robots"], c["src_index"]]
+        both = new2.reshape(shape + (2, 3))
+        estimate = np.concatenate((true_pose[..., None, :], both), axis=-2)[:, c["robots"], c["src_index"]]
+    vel_est = zp[:, 0:2].reshape(shape + (2,))
     return EstimatorState(
         odom_pose=odom,
-        ekf_mean=xn,
+        ekf_mean=xn.reshape(shape + (K_STATE,)),
         ekf_cov=p_sym,
-        gyro_bias=bias,
+        gyro_bias=bias.reshape(shape),
         wheel_scale=state.wheel_scale,
         track_scale=state.track_scale,
         estimate=estimate,
-        velocity_estimate=np.where(c["gt"], u, zp[..., 0:2]) if c["any_gt"] else zp[..., 0:2],
-        imu=imu,
+        velocity_estimate=np.where(c["gt"], u, vel_est) if c["any_gt"] else vel_est,
+        imu=imu.reshape(shape + (3,)),
         wheel_map=state.wheel_map,
     )

@@ -51,8 +51,15 @@ ScenarioLike = str | Path | Mapping[str, Any] | ScenarioConfig
 PolicySpec = str | Policy
 
 __all__ = [
-    "FollowerEnv", "ScriptedAgents", "VECTORISED_RULES", "episode_success", "make_follower_vec_env",
-    "formation_policy_kwargs", "resolve_learning_agents", "scripted_policy_names", "supersuit_vec_env",
+    "FollowerEnv",
+    "ScriptedAgents",
+    "VECTORISED_RULES",
+    "episode_success",
+    "make_follower_vec_env",
+    "formation_policy_kwargs",
+    "resolve_learning_agents",
+    "scripted_policy_names",
+    "supersuit_vec_env",
 ]  # plus FormationVecEnv and ConcatVecEnv, built on first access (they need SB3)
 
 
@@ -84,8 +91,11 @@ def resolve_learning_agents(agents: Sequence[str], learning_agents: str | Sequen
 
 
 def scripted_policy_names(
-    cfg: ScenarioConfig, agents: Sequence[str], scripted: Sequence[str],
-    policies: PolicySpec | Mapping[str, PolicySpec] | None, leader_policy: PolicySpec | None,
+    cfg: ScenarioConfig,
+    agents: Sequence[str],
+    scripted: Sequence[str],
+    policies: PolicySpec | Mapping[str, PolicySpec] | None,
+    leader_policy: PolicySpec | None,
 ) -> dict[str, PolicySpec]:
     """The policy of every scripted agent.
 
@@ -212,8 +222,14 @@ class ScriptedAgents:
     packets every step and applies the policies' Form Change requests to their own world.
     """
 
-    def __init__(self, params: WorldParams, specs: Mapping[str, str], policy_params: Mapping[str, Any] | None,
-                 mode: str, num_worlds: int) -> None:
+    def __init__(
+        self,
+        params: WorldParams,
+        specs: Mapping[str, str],
+        policy_params: Mapping[str, Any] | None,
+        mode: str,
+        num_worlds: int,
+    ) -> None:
         if mode not in ("auto", "vectorised", "per_world"):
             raise ConfigError(f"scripted must be 'auto', 'vectorised' or 'per_world', got {mode!r}")
         self.params = params
@@ -242,8 +258,9 @@ class ScriptedAgents:
                     "use scripted='auto' or 'per_world'"
                 )
             else:
-                self.per_world[a] = [probe] + [_build_policy(name, a, self.policy_params)
-                                               for _ in range(num_worlds - 1)]
+                self.per_world[a] = [probe] + [
+                    _build_policy(name, a, self.policy_params) for _ in range(num_worlds - 1)
+                ]
 
     @property
     def uses_loop(self) -> bool:
@@ -332,11 +349,17 @@ class FollowerEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, scenario: ScenarioLike = "recker2020_lissajous6", agent: str = "follower_0",
-                 policies: PolicySpec | Mapping[str, PolicySpec] | None = None,
-                 leader_policy: PolicySpec | None = None,
-                 policy_params: Mapping[str, Mapping[str, Any]] | None = None, render_mode: str | None = None,
-                 info_packets: bool = False, **overrides: Any) -> None:
+    def __init__(
+        self,
+        scenario: ScenarioLike = "recker2020_lissajous6",
+        agent: str = "follower_0",
+        policies: PolicySpec | Mapping[str, PolicySpec] | None = None,
+        leader_policy: PolicySpec | None = None,
+        policy_params: Mapping[str, Mapping[str, Any]] | None = None,
+        render_mode: str | None = None,
+        info_packets: bool = False,
+        **overrides: Any,
+    ) -> None:
         from formation_env.pettingzoo_env import FormationParallelEnv
 
         cfg = load_scenario(scenario, **overrides)
@@ -360,8 +383,9 @@ class FollowerEnv(gymnasium.Env):
     def params(self) -> WorldParams:
         return self.env.params
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         if seed is None and self._policy_rng is None:  # first reset without a seed: draw one
             seed = int(self.np_random.integers(2**31 - 1))
@@ -456,11 +480,18 @@ def _vec_env_class() -> type:
         and ``is_success``.
         """
 
-        def __init__(self, scenario: ScenarioLike = "recker2020_lissajous6", num_worlds: int = 8,
-                     learning_agents: str | Sequence[str] = "followers",
-                     policies: str | Mapping[str, str] | None = None, leader_policy: str | None = None,
-                     policy_params: Mapping[str, Mapping[str, Any]] | None = None, scripted: str = "auto",
-                     seed: int | None = None, **overrides: Any) -> None:
+        def __init__(
+            self,
+            scenario: ScenarioLike = "recker2020_lissajous6",
+            num_worlds: int = 8,
+            learning_agents: str | Sequence[str] = "followers",
+            policies: str | Mapping[str, str] | None = None,
+            leader_policy: str | None = None,
+            policy_params: Mapping[str, Mapping[str, Any]] | None = None,
+            scripted: str = "auto",
+            seed: int | None = None,
+            **overrides: Any,
+        ) -> None:
             from formation_env.vector import BatchedFormationEnv
 
             self.benv = BatchedFormationEnv(scenario, num_worlds=num_worlds, auto_reset=True, **overrides)
@@ -513,7 +544,8 @@ def _vec_env_class() -> type:
             state = self.benv.state
             full = np.zeros((self.num_worlds, self.params.n_robots, 2))
             full[:, self.learn_index] = np.asarray(self._actions, dtype=np.float64).reshape(
-                self.num_worlds, self.n_learning, 2)
+                self.num_worlds, self.n_learning, 2
+            )
             if self.scripted.agents:
                 full[:, self.scripted.index] = self.scripted.act(state)
             self._actions = None
@@ -540,8 +572,11 @@ def _vec_env_class() -> type:
                     infos[b * self.n_learning + k] = {
                         "terminal_observation": info["final_observation"][b, self.learn_index[k]].copy(),
                         "TimeLimit.truncated": time_limit,
-                        "episode": {"r": float(summary["returns"][a]), "l": int(summary["steps"]),
-                                    "t": elapsed},
+                        "episode": {
+                            "r": float(summary["returns"][a]),
+                            "l": int(summary["steps"]),
+                            "t": elapsed,
+                        },
                         "metrics": summary,
                         "is_success": success,
                     }
@@ -557,8 +592,9 @@ def _vec_env_class() -> type:
         def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
             setattr(self, attr_name, value)
 
-        def env_method(self, method_name: str, *method_args: Any, indices: Any = None,
-                       **method_kwargs: Any) -> list:
+        def env_method(
+            self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
+        ) -> list:
             result = getattr(self, method_name)(*method_args, **method_kwargs)
             return [result] * len(self._indices(indices))
 
@@ -581,8 +617,12 @@ def _vec_env_class() -> type:
 
         def describe(self) -> dict[str, Any]:
             """Who learns and how the scripted agents are driven."""
-            return {"num_worlds": self.num_worlds, "num_envs": self.num_envs,
-                    "learning_agents": list(self.learning_agents), "scripted": self.scripted.describe()}
+            return {
+                "num_worlds": self.num_worlds,
+                "num_envs": self.num_envs,
+                "learning_agents": list(self.learning_agents),
+                "scripted": self.scripted.describe(),
+            }
 
     FormationVecEnv.__module__ = __name__
     FormationVecEnv.__qualname__ = "FormationVecEnv"
@@ -636,7 +676,7 @@ def _concat_vec_env_class() -> type:
 
         def step_async(self, actions: np.ndarray) -> None:
             for k, p in enumerate(self.parts):
-                p.step_async(actions[self._bounds[k]:self._bounds[k + 1]])
+                p.step_async(actions[self._bounds[k] : self._bounds[k + 1]])
 
         def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
             results = [p.step_wait() for p in self.parts]
@@ -657,8 +697,9 @@ def _concat_vec_env_class() -> type:
         def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
             setattr(self, attr_name, value)
 
-        def env_method(self, method_name: str, *method_args: Any, indices: Any = None,
-                       **method_kwargs: Any) -> list:
+        def env_method(
+            self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
+        ) -> list:
             return [getattr(p, method_name)(*method_args, **method_kwargs) for p in self.parts]
 
         def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
@@ -674,8 +715,9 @@ def _concat_vec_env_class() -> type:
     return ConcatVecEnv
 
 
-def supersuit_vec_env(scenario: ScenarioLike = "recker2020_lissajous6", num_copies: int = 1,
-                      **overrides: Any) -> Any:
+def supersuit_vec_env(
+    scenario: ScenarioLike = "recker2020_lissajous6", num_copies: int = 1, **overrides: Any
+) -> Any:
     """The standard PettingZoo route: SuperSuit ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``.
 
     Every agent of :func:`formation_env.parallel_env` (leader included) is one row of the SB3
@@ -746,10 +788,12 @@ def _supersuit_fix_class() -> type:
 # a parameter-free geometric feature layer for policies (torch, optional)
 # --------------------------------------------------------------------------------------------
 _FEAT_CLASS: type | None = None
-N_FORMATION_FEATURES = 9
+N_FORMATION_FEATURES = 10
 
 
-def formation_policy_kwargs(scenario: ScenarioLike, error_scale: float = 0.25, **overrides: Any) -> dict[str, Any]:
+def formation_policy_kwargs(
+    scenario: ScenarioLike, error_scale: float = 0.05, **overrides: Any
+) -> dict[str, Any]:
     """SB3 ``policy_kwargs`` entries that put :class:`FormationFeaturesExtractor` in front of the MLP.
 
     The observation layout of ``scenario`` (with ``overrides``) must include the leader block
@@ -761,16 +805,21 @@ def formation_policy_kwargs(scenario: ScenarioLike, error_scale: float = 0.25, *
     params = compile_world(load_scenario(scenario, **overrides))
     layout = observation_layout(params)
     if "leader" not in layout.slices:
-        raise ConfigError("formation features need observation.include_leader_broadcast: true (the leader block)")
+        raise ConfigError(
+            "formation features need observation.include_leader_broadcast: true (the leader block)"
+        )
     lead = int(params.formation.leader[1]) if params.n_robots > 1 else 0
     lead = max(lead, 0)
     sl = layout.slices
     return {
         "features_extractor_class": _features_class(),
         "features_extractor_kwargs": {
-            "reference_start": sl["reference"].start, "leader_start": sl["leader"].start,
-            "position_scale": float(layout.position_scale), "v_scale": float(params.v_max[lead]),
-            "omega_scale": float(params.omega_max[lead]), "error_scale": float(error_scale),
+            "reference_start": sl["reference"].start,
+            "leader_start": sl["leader"].start,
+            "position_scale": float(layout.position_scale),
+            "v_scale": float(params.v_max[lead]),
+            "omega_scale": float(params.omega_max[lead]),
+            "error_scale": float(error_scale),
         },
     }
 
@@ -784,31 +833,45 @@ def _features_class() -> type:
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
     class FormationFeaturesExtractor(BaseFeaturesExtractor):
-        """The observation plus 9 formation features computed from it (no parameters, no new information).
+        """The observation plus 10 formation features computed from it (no parameters, no new information).
 
         From the leader block (leader position in the own frame, relative heading, leader v and
         omega) and the reference block (offset in the leader frame) of the same observation it
         computes the own-frame target error e = leader_rel + R(dtheta) offset [m] and the target's
-        feed-forward velocity R(dtheta) (v_l - omega_l b, omega_l a) [m/s] (Recker Eq. 9-14), and
-        appends ``tanh(e / error_scale)`` (2), ``e / 2 m`` (2), the velocity / v_scale (2), its
-        direction (2) and its speed / v_scale (1), all multiplied by the leader-block flag. The
-        Cartesian law is a simple function of these; the raw observation needs products of
-        inputs that a small MLP learns poorly (see docs/rl.md).
+        feed-forward velocity u = R(dtheta) (v_l - omega_l b, omega_l a) [m/s] (Recker Eq. 9-14)
+        and appends, each multiplied by the leader-block flag:
+        ``tanh(e / error_scale)`` (2, fine), ``tanh(e / (10 error_scale))`` (2, coarse),
+        ``u / speed_scale`` (2), the direction of u (2), ``|u| / speed_scale`` (1) and
+        ``omega_l / omega_feature_scale`` (1). The Cartesian law is nearly linear in these; from the
+        raw observation it needs products of inputs, which a small MLP learns poorly (docs/rl.md).
 
         Args:
             observation_space: the env's Box.
             reference_start, leader_start: start indices of the ``reference`` and ``leader`` blocks.
             position_scale: L [m] of the observation layout.
             v_scale, omega_scale: the leader's v_max [m/s] and omega_max [rad/s] (leader-block units).
-            error_scale: length [m] at which the tanh error features saturate.
+            error_scale: error [m] mapped to tanh(1) by the fine error features (default 0.05 m).
+            speed_scale: speed [m/s] mapped to 1 (default 0.3 m/s).
+            omega_feature_scale: leader rate [rad/s] mapped to 1 (default 0.3 rad/s).
         """
 
-        def __init__(self, observation_space: spaces.Box, reference_start: int, leader_start: int,
-                     position_scale: float, v_scale: float, omega_scale: float, error_scale: float = 0.25) -> None:
+        def __init__(
+            self,
+            observation_space: spaces.Box,
+            reference_start: int,
+            leader_start: int,
+            position_scale: float,
+            v_scale: float,
+            omega_scale: float,
+            error_scale: float = 0.05,
+            speed_scale: float = 0.3,
+            omega_feature_scale: float = 0.3,
+        ) -> None:
             super().__init__(observation_space, int(observation_space.shape[0]) + N_FORMATION_FEATURES)
             self.ref0, self.lead0 = int(reference_start), int(leader_start)
             self.L, self.v_scale, self.w_scale = float(position_scale), float(v_scale), float(omega_scale)
-            self.error_scale = float(error_scale)
+            self.error_scale, self.speed_scale = float(error_scale), float(speed_scale)
+            self.omega_feature_scale = float(omega_feature_scale)
 
         def forward(self, obs: torch.Tensor) -> torch.Tensor:
             r, q, L = self.ref0, self.lead0, self.L
@@ -819,10 +882,23 @@ def _features_class() -> type:
             xe, ye = dx + c * ox - s * oy, dy + s * ox + c * oy
             ux, uy = vl - wl * oy, wl * ox
             fx, fy = c * ux - s * uy, s * ux + c * uy
-            sp = torch.sqrt(fx * fx + fy * fy + 1e-6)
-            feats = torch.stack([torch.tanh(xe / self.error_scale), torch.tanh(ye / self.error_scale), xe / 2.0,
-                                 ye / 2.0, fx / self.v_scale, fy / self.v_scale, fx / sp, fy / sp,
-                                 sp / self.v_scale], -1)
+            sp = torch.sqrt(fx * fx + fy * fy + 1e-8)
+            es, vs = self.error_scale, self.speed_scale
+            feats = torch.stack(
+                [
+                    torch.tanh(xe / es),
+                    torch.tanh(ye / es),
+                    torch.tanh(xe / (10.0 * es)),
+                    torch.tanh(ye / (10.0 * es)),
+                    fx / vs,
+                    fy / vs,
+                    fx / sp,
+                    fy / sp,
+                    sp / vs,
+                    wl / self.omega_feature_scale,
+                ],
+                -1,
+            )
             return torch.cat([obs, feats * flag[:, None]], -1)
 
     FormationFeaturesExtractor.__module__ = __name__

@@ -12,8 +12,9 @@ OBS = {"include_pose": False, "include_goal": False, "include_leader_broadcast":
 def _native(num_worlds: int = 2, **kw):
     from formation_env.wrappers import FormationVecEnv
 
-    return FormationVecEnv(LISSAJOUS, num_worlds=num_worlds, max_cycles=kw.pop("max_cycles", 60), observation=OBS,
-                           **kw)
+    return FormationVecEnv(
+        LISSAJOUS, num_worlds=num_worlds, max_cycles=kw.pop("max_cycles", 60), observation=OBS, **kw
+    )
 
 
 def _ppo(env, seed: int = 0, **kw):
@@ -93,8 +94,18 @@ def test_sac_few_thousand_steps_on_each_view(view):
     else:
         env = make_follower_vec_env(2, seed=0, scenario=LISSAJOUS, max_cycles=60, observation=OBS)
     env = VecCheckNan(env, raise_exception=True)
-    model = SAC("MlpPolicy", env, seed=0, device="cpu", learning_starts=200, batch_size=64, train_freq=4,
-                gradient_steps=1, buffer_size=10_000, policy_kwargs={"net_arch": [32, 32]})
+    model = SAC(
+        "MlpPolicy",
+        env,
+        seed=0,
+        device="cpu",
+        learning_starts=200,
+        batch_size=64,
+        train_freq=4,
+        gradient_steps=1,
+        buffer_size=10_000,
+        policy_kwargs={"net_arch": [32, 32]},
+    )
     model.learn(2000)
     assert model.num_timesteps >= 2000
     assert np.all(np.isfinite(_probe_actions(model, env)))
@@ -109,8 +120,17 @@ def test_sac_same_seed_identical():
 
     def run():
         env = _native(num_worlds=1)
-        model = SAC("MlpPolicy", env, seed=1, device="cpu", learning_starts=100, batch_size=32, gradient_steps=1,
-                    buffer_size=5000, policy_kwargs={"net_arch": [16, 16]})
+        model = SAC(
+            "MlpPolicy",
+            env,
+            seed=1,
+            device="cpu",
+            learning_starts=100,
+            batch_size=32,
+            gradient_steps=1,
+            buffer_size=5000,
+            policy_kwargs={"net_arch": [16, 16]},
+        )
         model.learn(600)
         return _probe_actions(model, env)
 

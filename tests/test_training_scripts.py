@@ -26,12 +26,21 @@ OBS = {"include_pose": False, "include_goal": False, "include_leader_broadcast":
 
 def _tiny_config(tmp_path: Path, **changes) -> Path:
     cfg = {
-        "name": "tiny", "scenario": LISSAJOUS, "observation": OBS,
+        "name": "tiny",
+        "scenario": LISSAJOUS,
+        "observation": OBS,
         "reward": {"pairs": "all", "w_shaping": 5.0},
         "overrides": {"max_cycles": 30},
         "train_variants": [{}, {"task": {"trajectory": {"amplitude": [3.0, -3.0]}}}],
-        "num_worlds": 1, "total_steps": 400, "seed": 3,
-        "algo_kwargs": {"n_steps": 20, "batch_size": 40, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
+        "num_worlds": 1,
+        "total_steps": 400,
+        "seed": 3,
+        "algo_kwargs": {
+            "n_steps": 20,
+            "batch_size": 40,
+            "n_epochs": 1,
+            "policy_kwargs": {"net_arch": [16, 16]},
+        },
         "eval": {"every_steps": 200, "seeds": [11], "overrides": {"max_cycles": 20}},
         "checkpoint_every": 200,
     }
@@ -54,7 +63,10 @@ def test_train_writes_every_artifact_and_same_seed_gives_the_same_model(tmp_path
     run = tmp_path / "a" / "tiny" / "seed_3"
     for name in ("config.yaml", "final_model.zip", "best_model.zip", "summary.json", "eval_curve.csv"):
         assert (run / name).is_file(), name
-    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["model_200_steps.zip", "model_400_steps.zip"]
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == [
+        "model_200_steps.zip",
+        "model_400_steps.zip",
+    ]
     assert any((run / "tb").rglob("events.out.tfevents*"))
     curve = list(csv.DictReader((run / "eval_curve.csv").open()))
     assert [int(r["timesteps"]) for r in curve] == [200, 400, 400]
@@ -63,7 +75,9 @@ def test_train_writes_every_artifact_and_same_seed_gives_the_same_model(tmp_path
     assert summary["timesteps"] == 400 and summary["num_envs"] == 10
     # same seed => same result
     assert train.main([str(cfg_path), "--out", str(tmp_path / "b"), "--no-progress"]) == 0
-    for p, q in zip(_params(run / "final_model.zip"), _params(tmp_path / "b" / "tiny" / "seed_3" / "final_model.zip")):
+    for p, q in zip(
+        _params(run / "final_model.zip"), _params(tmp_path / "b" / "tiny" / "seed_3" / "final_model.zip")
+    ):
         np.testing.assert_array_equal(p, q)
 
 
@@ -84,7 +98,10 @@ def test_train_config_validation_names_the_field():
 
 def test_set_overrides_parse_dotted_keys():
     assert train._parse_set(["algo_kwargs.learning_rate=1e-4", "seed=4", "name=x"]) == {
-        "algo_kwargs": {"learning_rate": 1e-4}, "seed": 4, "name": "x"}
+        "algo_kwargs": {"learning_rate": 1e-4},
+        "seed": 4,
+        "name": "x",
+    }
     assert train._parse_set(["algo_kwargs.gamma=0.9"]) == {"algo_kwargs": {"gamma": 0.9}}
 
 
@@ -114,25 +131,57 @@ def test_evaluate_cli_on_a_tiny_budget(tmp_path):
     assert train.main([str(cfg_path), "--out", str(tmp_path / "r"), "--no-progress"]) == 0
     run = tmp_path / "r" / "tiny" / "seed_3"
     out = tmp_path / "eval"
-    code = evaluate.main(["--config", str(cfg_path), "--model", f"PPO tiny={run / 'final_model.zip'}",
-                          "--scripted", "cartesian", "l-psi", "--seeds", "5-6", "--max-cycles", "25",
-                          "--out", str(out), "--name", "t", "--curves", f"tiny={run / 'eval_curve.csv'}"])
+    code = evaluate.main(
+        [
+            "--config",
+            str(cfg_path),
+            "--model",
+            f"PPO tiny={run / 'final_model.zip'}",
+            "--scripted",
+            "cartesian",
+            "l-psi",
+            "--seeds",
+            "5-6",
+            "--max-cycles",
+            "25",
+            "--out",
+            str(out),
+            "--name",
+            "t",
+            "--curves",
+            f"tiny={run / 'eval_curve.csv'}",
+        ]
+    )
     assert code == 0
     rows = list(csv.DictReader((out / "t_episodes.csv").open()))
     assert [(r["method"], r["seed"]) for r in rows] == [
-        ("PPO tiny", "5"), ("PPO tiny", "6"), ("cartesian", "5"), ("cartesian", "6"), ("l-psi", "5"), ("l-psi", "6")]
+        ("PPO tiny", "5"),
+        ("PPO tiny", "6"),
+        ("cartesian", "5"),
+        ("cartesian", "6"),
+        ("l-psi", "5"),
+        ("l-psi", "6"),
+    ]
     table = list(csv.DictReader((out / "t_table.csv").open()))
     assert [r["method"] for r in table] == ["PPO tiny", "cartesian", "l-psi"]
-    ref = formation_env.run_episode(LISSAJOUS, "cartesian", seed=5, max_cycles=25, observation=OBS,
-                                    reward={"pairs": "all", "w_shaping": 5.0})
+    ref = formation_env.run_episode(
+        LISSAJOUS,
+        "cartesian",
+        seed=5,
+        max_cycles=25,
+        observation=OBS,
+        reward={"pairs": "all", "w_shaping": 5.0},
+    )
     assert float(rows[2]["mde_mm"]) == pytest.approx(1000 * ref.metrics["mde"], rel=1e-12)
     assert "| cartesian | 2 |" in (out / "t_table.md").read_text()
     assert (out / "t_curves.png").stat().st_size > 1000
 
 
 def test_summarise_statistics():
-    rows = [{"method": "a", "mde_mm": 1.0, "max_mm": 4.0, "collisions": 0, "success": True, "return": -1.0},
-            {"method": "a", "mde_mm": 3.0, "max_mm": 6.0, "collisions": 2, "success": False, "return": -3.0}]
+    rows = [
+        {"method": "a", "mde_mm": 1.0, "max_mm": 4.0, "collisions": 0, "success": True, "return": -1.0},
+        {"method": "a", "mde_mm": 3.0, "max_mm": 6.0, "collisions": 2, "success": False, "return": -3.0},
+    ]
     (s,) = evaluate.summarise(rows)
     assert s["mde_mm"] == 2.0 and s["mde_mm_std"] == 1.0 and s["collisions"] == 1.0 and s["success"] == 0.5
     assert evaluate.parse_seeds(["3-5", "9"]) == [3, 4, 5, 9]
@@ -140,8 +189,27 @@ def test_summarise_statistics():
 
 def test_bench_training_runs_on_a_tiny_budget(tmp_path, capsys):
     bench = importlib.import_module("bench_training")
-    assert bench.main(["--steps", "256", "--worlds", "2", "--max-cycles", "20", "--n-steps", "16",
-                       "--views", "native", "supersuit", "follower-dummy", "--out", str(tmp_path)]) == 0
+    assert (
+        bench.main(
+            [
+                "--steps",
+                "256",
+                "--worlds",
+                "2",
+                "--max-cycles",
+                "20",
+                "--n-steps",
+                "16",
+                "--views",
+                "native",
+                "supersuit",
+                "follower-dummy",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     for view in ("native", "supersuit", "follower-dummy"):
         assert view in out
@@ -149,3 +217,30 @@ def test_bench_training_runs_on_a_tiny_budget(tmp_path, capsys):
     assert [r["view"] for r in rows] == ["native", "supersuit", "follower-dummy"]
     assert [int(r["num_envs"]) for r in rows] == [10, 12, 2]
     assert all(float(r["ppo_steps_per_s"]) > 0 for r in rows)
+
+
+def test_sac_option_and_formation_features_train_and_reload(tmp_path):
+    from stable_baselines3 import SAC
+
+    cfg_path = _tiny_config(
+        tmp_path,
+        algo="sac",
+        policy_features="formation",
+        total_steps=300,
+        train_variants=[{}],
+        algo_kwargs={"learning_starts": 100, "batch_size": 32, "buffer_size": 2000,
+                     "policy_kwargs": {"net_arch": [16, 16]}},
+        eval={"every_steps": 0, "seeds": [2]},
+        checkpoint_every=0,
+    )
+    assert train.main([str(cfg_path), "--out", str(tmp_path), "--no-progress"]) == 0
+    model = SAC.load(str(tmp_path / "tiny" / "seed_3" / "final_model.zip"), device="cpu")
+    assert type(model.policy.actor.features_extractor).__name__ == "FormationFeaturesExtractor"
+    s = evaluate.run_model_episode(model, LISSAJOUS, 0, "followers", max_cycles=10, observation=OBS)
+    assert s["steps"] == 10
+
+
+def test_packaged_configs_load():
+    for path in sorted((BASELINES / "configs").glob("*.yaml")):
+        cfg = train.load_config(path)
+        assert cfg["name"] == path.stem

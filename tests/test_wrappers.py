@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import formation_env
-from formation_env.pettingzoo_env import FormationParallelEnv
 from formation_env.errors import ConfigError, ResetNeededError, UnknownAgentError
+from formation_env.pettingzoo_env import FormationParallelEnv
 from formation_env.policies import make
 from formation_env.vector import BatchedFormationEnv
 from formation_env.wrappers import FollowerEnv, ScriptedAgents, episode_success, resolve_learning_agents
@@ -34,8 +34,10 @@ def _random_actions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndar
 # import layering
 # --------------------------------------------------------------------------------------------
 def test_wrappers_import_needs_no_sb3_or_torch():
-    code = ("import sys, formation_env.wrappers, formation_env.gym_registration\n"
-            "print(','.join(m for m in ('stable_baselines3', 'torch', 'supersuit') if m in sys.modules))\n")
+    code = (
+        "import sys, formation_env.wrappers, formation_env.gym_registration\n"
+        "print(','.join(m for m in ('stable_baselines3', 'torch', 'supersuit') if m in sys.modules))\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
 
@@ -77,13 +79,15 @@ def test_follower_env_reward_and_obs_equal_the_pettingzoo_env():
     np.testing.assert_array_equal(obs_f, obs_p["follower_2"])
     # the same scripted policies with the same generators as FollowerEnv / run_episode
     agents = penv.possible_agents
-    pols = {a: make("trajectory-leader" if a == "leader_0" else "cartesian") for a in agents if a != "follower_2"}
+    pols = {
+        a: make("trajectory-leader" if a == "leader_0" else "cartesian") for a in agents if a != "follower_2"
+    }
     seeds = np.random.default_rng([seed, 1]).integers(2**63, size=len(agents))
     for k, a in enumerate(agents):
         if a in pols:
             pols[a].reset(infos[a]["packet"], np.random.default_rng(int(seeds[k])))
     rng = np.random.default_rng(0)
-    for t in range(steps):
+    for _t in range(steps):
         a = _random_actions(rng, (2,))
         actions = {ag: p.act(infos[ag]["packet"]) for ag, p in pols.items()}
         actions["follower_2"] = a
@@ -123,7 +127,7 @@ def test_follower_env_reset_seeding_is_deterministic_and_continues_without_seed(
     def rollout(seed):
         obs, _ = env.reset(seed=seed)
         out = [obs]
-        for t in range(10):
+        for _t in range(10):
             out.append(env.step(np.array([0.3, -0.2], np.float32))[0])
         return np.array(out)
 
@@ -174,12 +178,15 @@ def _states_from_rollout(scenario: str, batch: int, steps: int, seed: int, **ove
     return benv.params, states
 
 
-@pytest.mark.parametrize("scenario,policy,params", [
-    (LISSAJOUS, "trajectory-leader", {}),
-    (LISSAJOUS, "trajectory-leader", {"gains": (3.0, 5.0, 2.0), "scale_heading_gain": True}),
-    ("random", "goal-seeker", {}),
-    ("random", "goal-seeker", {"cruise_speed": 0.3, "avoid_distance": 1.5, "k_avoid": 2.0}),
-])
+@pytest.mark.parametrize(
+    "scenario,policy,params",
+    [
+        (LISSAJOUS, "trajectory-leader", {}),
+        (LISSAJOUS, "trajectory-leader", {"gains": (3.0, 5.0, 2.0), "scale_heading_gain": True}),
+        ("random", "goal-seeker", {}),
+        ("random", "goal-seeker", {"cruise_speed": 0.3, "avoid_distance": 1.5, "k_avoid": 2.0}),
+    ],
+)
 def test_vectorised_rule_equals_the_registered_policy(scenario, policy, params):
     p, states = _states_from_rollout(scenario, 5, 40, seed=2)
     spec = {"leader_0": policy}
@@ -259,11 +266,22 @@ def test_vec_env_per_world_scripted_followers_match_the_follower_env():
     from formation_env.wrappers import FormationVecEnv
 
     seed, steps = 4, 40
-    venv = FormationVecEnv(LISSAJOUS, num_worlds=1, learning_agents="follower_1", policies="cartesian",
-                           seed=seed, max_cycles=steps, observation=OBS)
-    assert venv.describe()["scripted"] == {"leader_0": "vectorised", "follower_0": "per_world",
-                                           "follower_2": "per_world", "follower_3": "per_world",
-                                           "follower_4": "per_world"}
+    venv = FormationVecEnv(
+        LISSAJOUS,
+        num_worlds=1,
+        learning_agents="follower_1",
+        policies="cartesian",
+        seed=seed,
+        max_cycles=steps,
+        observation=OBS,
+    )
+    assert venv.describe()["scripted"] == {
+        "leader_0": "vectorised",
+        "follower_0": "per_world",
+        "follower_2": "per_world",
+        "follower_3": "per_world",
+        "follower_4": "per_world",
+    }
     fenv = FollowerEnv(LISSAJOUS, agent="follower_1", policies="cartesian", max_cycles=steps, observation=OBS)
     obs_v = venv.reset()
     obs_f, _ = fenv.reset(seed=seed)
@@ -299,12 +317,15 @@ def test_vec_env_auto_reset_flags_match_the_core_end_flags():
         assert np.all(venv.benv.state.step[live] == prev_step[live] + 1)
         assert np.all(venv.benv.state.step[ended] == 0)
         for b in ended:
-            rows = infos[3 * b: 3 * b + 3]
+            rows = infos[3 * b : 3 * b + 3]
             trunc = rows[0]["TimeLimit.truncated"]
             assert all(r["TimeLimit.truncated"] == trunc for r in rows)
             steps = rows[0]["episode"]["l"]
-            assert trunc == (steps == 60 and rows[0]["metrics"]["collisions"] == 0 and
-                             not rows[0]["metrics"]["goal_reached"])
+            assert trunc == (
+                steps == 60
+                and rows[0]["metrics"]["collisions"] == 0
+                and not rows[0]["metrics"]["goal_reached"]
+            )
             seen_trunc += trunc
             seen_term += not trunc
             for k, r in enumerate(rows):
@@ -321,8 +342,10 @@ def test_vec_check_nan_survives_long_random_rollouts():
 
     from formation_env.wrappers import FormationVecEnv
 
-    for scenario, kwargs in (("random", {"learning_agents": "all"}),
-                             (LISSAJOUS, {"observation": OBS, "max_cycles": 300})):
+    for scenario, kwargs in (
+        ("random", {"learning_agents": "all"}),
+        (LISSAJOUS, {"observation": OBS, "max_cycles": 300}),
+    ):
         venv = VecCheckNan(FormationVecEnv(scenario, num_worlds=4, seed=1, **kwargs), raise_exception=True)
         obs = venv.reset()
         space = venv.observation_space
@@ -369,14 +392,19 @@ def test_concat_vec_env_stacks_parts():
     from formation_env.wrappers import ConcatVecEnv, FormationVecEnv
 
     a = FormationVecEnv(LISSAJOUS, num_worlds=2, max_cycles=20, observation=OBS)
-    b = FormationVecEnv(LISSAJOUS, num_worlds=1, max_cycles=10, observation=OBS,
-                        task={"trajectory": {"amplitude": [3.0, -3.0]}})
+    b = FormationVecEnv(
+        LISSAJOUS,
+        num_worlds=1,
+        max_cycles=10,
+        observation=OBS,
+        task={"trajectory": {"amplitude": [3.0, -3.0]}},
+    )
     cat = ConcatVecEnv([a, b])
     assert cat.num_envs == 15
     cat.seed(0)
     obs = cat.reset()
     assert obs.shape == (15, a.observation_space.shape[0])
-    for t in range(10):
+    for _t in range(10):
         obs, rew, dones, infos = cat.step(np.zeros((15, 2), np.float32))
     assert dones[10:].all() and not dones[:10].any()
     with pytest.raises(ConfigError, match="same observation options"):
@@ -399,7 +427,7 @@ def test_supersuit_route_rewards_equal_the_pettingzoo_env_and_flags_truncation()
     agents = penv.possible_agents
     np.testing.assert_array_equal(obs, np.stack([obs_p[a] for a in agents]))
     rng = np.random.default_rng(0)
-    for t in range(steps):
+    for _t in range(steps):
         act = _random_actions(rng, (6, 2))
         obs, rew, dones, infos = venv.step(act)
         _, rew_p, _, _, _ = penv.step({a: act[k] for k, a in enumerate(agents)})
@@ -413,7 +441,9 @@ def test_plain_supersuit_chain_works_with_sb3_as_users_write_it():
     from stable_baselines3 import PPO
 
     env = formation_env.parallel_env(LISSAJOUS, max_cycles=20, observation=OBS)
-    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0, base_class="stable_baselines3")
+    vec = ss.concat_vec_envs_v1(
+        ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0, base_class="stable_baselines3"
+    )
     model = PPO("MlpPolicy", vec, n_steps=16, batch_size=32, n_epochs=1, device="cpu")
     model.learn(64)
     assert model.num_timesteps >= 64
@@ -425,3 +455,45 @@ def test_episode_success_definition():
     assert not episode_success(base, has_goal=True)
     assert episode_success({**base, "goal_reached": True}, has_goal=True)
     assert not episode_success({**base, "collisions": 1}, has_goal=False)
+
+
+# --------------------------------------------------------------------------------------------
+# policy feature layer
+# --------------------------------------------------------------------------------------------
+def test_formation_features_equal_the_ground_truth_target_error():
+    import torch
+
+    from formation_env.wrappers import formation_policy_kwargs
+
+    kw = formation_policy_kwargs(LISSAJOUS, observation=OBS)
+    env = FormationParallelEnv(LISSAJOUS, observation=OBS, start_jitter={"position": 0.3, "heading_deg": 20.0})
+    obs, _ = env.reset(seed=4)
+    for _ in range(5):  # let the leader move so the feed-forward terms are non-zero
+        obs, *_ = env.step({a: np.array([0.3, 0.2], np.float32) for a in env.agents})
+    ext = kw["features_extractor_class"](env.observation_space("leader_0"), **kw["features_extractor_kwargs"])
+    batch = torch.as_tensor(np.stack([obs[a] for a in env.possible_agents]))
+    out = ext(batch).numpy()
+    d = batch.shape[1]
+    assert out.shape == (6, d + 10) and np.array_equal(out[:, :d], batch.numpy())
+    assert np.all(out[0, d:] == 0.0)  # the formation leader has no leader: flag 0
+    w = env.world
+    pose, off, vel = w.pose[0], w.offset[0], w.estimator.velocity_estimate[0]
+    lead = pose[0]
+    rot = np.array([[np.cos(lead[2]), -np.sin(lead[2])], [np.sin(lead[2]), np.cos(lead[2])]])
+    for i in range(1, 6):
+        err_world = lead[:2] + rot @ off[i] - pose[i, :2]
+        c, s = np.cos(pose[i, 2]), np.sin(pose[i, 2])
+        err = np.array([c * err_world[0] + s * err_world[1], -s * err_world[0] + c * err_world[1]])
+        np.testing.assert_allclose(out[i, d + 2 : d + 4], np.tanh(err / 0.5), atol=2e-4)
+        u_lead = np.array([vel[0, 0] - vel[0, 1] * off[i, 1], vel[0, 1] * off[i, 0]])
+        u_world = rot @ u_lead
+        u_own = np.array([c * u_world[0] + s * u_world[1], -s * u_world[0] + c * u_world[1]])
+        np.testing.assert_allclose(out[i, d + 4 : d + 6], u_own / 0.3, atol=2e-4)
+        np.testing.assert_allclose(out[i, d + 9], vel[0, 1] / 0.3, atol=2e-4)
+
+
+def test_formation_features_need_the_leader_block():
+    from formation_env.wrappers import formation_policy_kwargs
+
+    with pytest.raises(ConfigError, match="include_leader_broadcast"):
+        formation_policy_kwargs("fujimori2018_large_obstacle")
