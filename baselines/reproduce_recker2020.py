@@ -410,7 +410,8 @@ def main(argv: list[str] | None = None) -> int:
     ]
     lines += [
         "",
-        "| Lissajous, Cartesian | paper | ours final mean abs dl [mm] | robot collisions per seed | first contact [s] |",
+        "| Lissajous, Cartesian | paper | ours final mean abs dl [mm] | robot collisions per seed "
+        "| first contact [s] |",
         "|---|---|---|---|---|",
         "| odometry only | collide after ~3/4 of the period | "
         f"{drift['odometry']['final_mean_abs_dl_mm']:.1f} | "

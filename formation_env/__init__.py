@@ -32,14 +32,33 @@ from formation_env.types import FormationChange, LeaderBroadcast, SensorPacket, 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ConfigError", "DependencyNotInstalled", "FormationChange", "FormationEnvError", "InvalidActionError",
-    "LeaderBroadcast", "ResetNeededError", "ScenarioConfig", "ScenarioError", "ScenarioFileError",
-    "SensorPacket", "TrajectoryState", "UnknownAgentError", "env", "list_robot_models", "list_scenarios",
-    "load_scenario", "parallel_env", "raw_env", "run_episode", "__version__",
+    "ConfigError",
+    "DependencyNotInstalled",
+    "FormationChange",
+    "FormationEnvError",
+    "InvalidActionError",
+    "LeaderBroadcast",
+    "ResetNeededError",
+    "ScenarioConfig",
+    "ScenarioError",
+    "ScenarioFileError",
+    "SensorPacket",
+    "TrajectoryState",
+    "UnknownAgentError",
+    "env",
+    "list_robot_models",
+    "list_scenarios",
+    "load_scenario",
+    "parallel_env",
+    "raw_env",
+    "run_episode",
+    "__version__",
 ]
 
 
-def parallel_env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:
+def parallel_env(
+    scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any
+) -> Any:
     """The PettingZoo ParallelEnv (:class:`formation_env.pettingzoo_env.FormationParallelEnv`)."""
     from formation_env.pettingzoo_env import FormationParallelEnv
 

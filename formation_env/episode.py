@@ -51,16 +51,24 @@ class EpisodeLog:
         for k in range(len(self.time)):
             for i, agent in enumerate(self.agents):
                 row: dict[str, Any] = {
-                    "step": k, "time": float(self.time[k]), "agent": agent,
-                    "x": float(self.true_pose[k, i, 0]), "y": float(self.true_pose[k, i, 1]),
+                    "step": k,
+                    "time": float(self.time[k]),
+                    "agent": agent,
+                    "x": float(self.true_pose[k, i, 0]),
+                    "y": float(self.true_pose[k, i, 1]),
                     "theta": float(self.true_pose[k, i, 2]),
-                    "x_est": float(self.est_pose[k, i, 0]), "y_est": float(self.est_pose[k, i, 1]),
+                    "x_est": float(self.est_pose[k, i, 0]),
+                    "y_est": float(self.est_pose[k, i, 1]),
                     "theta_est": float(self.est_pose[k, i, 2]),
-                    "leader": int(self.leader_index[k, i]), "shape_code": int(self.shape_code[k, i]),
+                    "leader": int(self.leader_index[k, i]),
+                    "shape_code": int(self.shape_code[k, i]),
                 }
                 if k > 0:
-                    row.update(v=float(self.commands[k - 1, i, 0]), omega=float(self.commands[k - 1, i, 1]),
-                               reward=float(self.rewards[k - 1, i]))
+                    row.update(
+                        v=float(self.commands[k - 1, i, 0]),
+                        omega=float(self.commands[k - 1, i, 1]),
+                        reward=float(self.rewards[k - 1, i]),
+                    )
                     for key, value in self.status[k - 1].get(agent, {}).items():
                         if isinstance(value, (int, float, str, bool, np.integer, np.floating)):
                             row[f"status_{key}"] = value.item() if hasattr(value, "item") else value
@@ -159,7 +167,9 @@ def run_episode(
         if unknown:
             raise ConfigError(f"policies name unknown agent(s) {unknown}; agents: {agents}")
         chosen.update(policies)
-    follower_default = policies if policies is not None and not isinstance(policies, Mapping) else cfg.task.follower_policy
+    follower_default = (
+        policies if policies is not None and not isinstance(policies, Mapping) else cfg.task.follower_policy
+    )
     for a in agents[1:]:
         chosen.setdefault(a, follower_default)
     chosen.setdefault(agents[0], leader_policy if leader_policy is not None else cfg.task.leader_policy)
@@ -172,8 +182,20 @@ def run_episode(
     for a in agents:
         controllers[a].reset(infos[a]["packet"], np.random.default_rng(policy_rng.integers(2**63)))
     w = env.world
-    rec = {k: [] for k in ("time", "true_pose", "est_pose", "sonar_ranges", "sonar_fired", "leader_index",
-                           "reference_offset", "shape_code", "pair_error")}
+    rec = {
+        k: []
+        for k in (
+            "time",
+            "true_pose",
+            "est_pose",
+            "sonar_ranges",
+            "sonar_fired",
+            "leader_index",
+            "reference_offset",
+            "shape_code",
+            "pair_error",
+        )
+    }
 
     def snapshot() -> None:
         w = env.world
@@ -220,8 +242,13 @@ def run_episode(
                 if change is not None:
                     env.set_formation(change)
                     changed = True
-                    events.append((float(w.step[0] * env.params.dt), change.follower,
-                                   f"formation change: follows {change.leader} (shape {change.shape_code})"))
+                    events.append(
+                        (
+                            float(w.step[0] * env.params.dt),
+                            change.follower,
+                            f"formation change: follows {change.leader} (shape {change.shape_code})",
+                        )
+                    )
             if changed:  # packets and observations must show the new leader/reference
                 infos = {a: {**infos[a], "packet": p} for a, p in env.packets().items()}
                 obs = env.observe()
@@ -231,12 +258,14 @@ def run_episode(
         final_infos = infos
     env.close()
     log = EpisodeLog(
-        agents=tuple(agents), dt=env.params.dt,
+        agents=tuple(agents),
+        dt=env.params.dt,
         **{k: np.asarray(v) for k, v in rec.items()},
         actions=np.asarray(actions_log).reshape(-1, len(agents), 2),
         commands=np.asarray(commands_log).reshape(-1, len(agents), 2),
         rewards=np.asarray(rewards_log).reshape(-1, len(agents)),
-        status=status_log, events=events,
+        status=status_log,
+        events=events,
     )
     summary = dict(final_infos[agents[0]]["metrics"])
     summary.pop("return", None)

@@ -14,9 +14,9 @@ from pettingzoo import ParallelEnv
 from formation_env import geometry, metrics, rewards
 from formation_env.config import ScenarioConfig, load_scenario
 from formation_env.errors import InvalidActionError, ResetNeededError, UnknownAgentError
-from formation_env.validation import validate_action, validate_seed
 from formation_env.observations import build_observations, build_packets, observation_layout
 from formation_env.types import FormationChange, SensorPacket
+from formation_env.validation import validate_action, validate_seed
 from formation_env.world import (
     WorldParams,
     WorldState,

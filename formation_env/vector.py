@@ -15,9 +15,9 @@ import numpy as np
 
 from formation_env import metrics, rewards
 from formation_env.config import ScenarioConfig, load_scenario
-from formation_env.validation import validate_seed
 from formation_env.errors import InvalidActionError, ResetNeededError
 from formation_env.observations import build_observations, observation_layout
+from formation_env.validation import validate_seed
 from formation_env.world import WorldState, compile_world, replace_worlds, reset_world, step_world
 
 

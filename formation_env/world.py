@@ -138,7 +138,6 @@ class WorldState:
         return int(self.step.shape[0])
 
 
-
 # --------------------------------------------------------------------------------------------
 # compile
 # --------------------------------------------------------------------------------------------
@@ -167,7 +166,7 @@ def _scene_from_config(cfg: ScenarioConfig) -> geometry.Scene:
         area2 = np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
         p = p if area2 > 0 else p[::-1]  # CCW
         poly[0, k, : len(p)] = p
-        poly[0, k, len(p):] = p[-1]
+        poly[0, k, len(p) :] = p[-1]
     return geometry.Scene(
         circles=np.asarray(circles, dtype=np.float64).reshape(1, -1, 3),
         ellipses=np.asarray(ellipses, dtype=np.float64).reshape(1, -1, 5),
@@ -181,12 +180,10 @@ def _odometry_params(cfg: ScenarioConfig, models: tuple[RobotModel, ...]) -> odo
     default_source = values.pop("pose_source", "ground_truth")
     robots = (cfg.robots.leader, *cfg.robots.followers)
     codes = []
-    for i, r in enumerate(robots):
+    for r in robots:
         src = r.pose_source or default_source
         if src not in POSE_SOURCE_CODES:
-            raise ConfigError(
-                f"scenario.odometry.pose_source must be one of {list(POSE_SOURCE_CODES)}, got {src!r}"
-            )
+            raise ConfigError(f"scenario.odometry.pose_source must be one of {list(POSE_SOURCE_CODES)}, got {src!r}")
         codes.append(POSE_SOURCE_CODES[src])
     fields = {f.name for f in dataclasses.fields(odometry.OdometryParams) if f.init}
     bool_fields = {f.name for f in dataclasses.fields(odometry.OdometryParams) if isinstance(f.default, bool)}
@@ -278,7 +275,9 @@ def compile_world(cfg: ScenarioConfig) -> WorldParams:
     start[:, 2] = wrap_angle(start[:, 2])
 
     goal = np.array(cfg.task.goal, dtype=np.float64) if cfg.task.goal is not None else np.full(2, np.nan)
-    trajectory = make_trajectory(cfg.task.trajectory, start0, "scenario.task.trajectory") if cfg.task.trajectory else None
+    trajectory = (
+        make_trajectory(cfg.task.trajectory, start0, "scenario.task.trajectory") if cfg.task.trajectory else None
+    )
 
     params = WorldParams(
         config=cfg,
@@ -333,7 +332,10 @@ def start_violations(
     a = params.config.arena
     corners = geometry.box_corners(boxes)
     outside = (
-        (corners[..., 0] < a.x_min) | (corners[..., 0] > a.x_max) | (corners[..., 1] < a.y_min) | (corners[..., 1] > a.y_max)
+        (corners[..., 0] < a.x_min)
+        | (corners[..., 0] > a.x_max)
+        | (corners[..., 1] < a.y_min)
+        | (corners[..., 1] > a.y_max)
     ).any(-1)
     robot_bad = clear.robot_collision.any(-1)
     obstacle_bad = clear.obstacle_collision | outside
@@ -371,8 +373,9 @@ def _tile_scene(scene: geometry.Scene, batch: int) -> geometry.Scene:
     )
 
 
-def _sample_procedural(params: WorldParams, rng: np.random.Generator, batch: int
-                       ) -> tuple[np.ndarray, geometry.Scene, np.ndarray]:
+def _sample_procedural(
+    params: WorldParams, rng: np.random.Generator, batch: int
+) -> tuple[np.ndarray, geometry.Scene, np.ndarray]:
     """Bounded rejection sampling of start poses, goal and circle obstacles for ``batch`` worlds."""
     cfg = params.config
     p = cfg.procedural
@@ -393,11 +396,14 @@ def _sample_procedural(params: WorldParams, rng: np.random.Generator, batch: int
             break
         # one fixed-size draw per try keeps the stream aligned regardless of acceptance
         u = rng.random((batch, 5 + 3 * p.n_obstacles))[todo]
-        lead = np.stack([
-            a.x_min + (a.x_max - a.x_min) * u[:, 0],
-            a.y_min + (a.y_max - a.y_min) * u[:, 1],
-            -np.pi + 2 * np.pi * u[:, 2],
-        ], -1)
+        lead = np.stack(
+            [
+                a.x_min + (a.x_max - a.x_min) * u[:, 0],
+                a.y_min + (a.y_max - a.y_min) * u[:, 1],
+                -np.pi + 2 * np.pi * u[:, 2],
+            ],
+            -1,
+        )
         c, s = np.cos(lead[:, 2]), np.sin(lead[:, 2])
         rot = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)  # (k,2,2) row-vector form
         xy = lead[:, None, :2] + np.einsum("nj,kji->kni", rel, rot)
@@ -419,7 +425,9 @@ def _sample_procedural(params: WorldParams, rng: np.random.Generator, batch: int
         )
         grown = geometry.Scene(
             circles=scene.circles + np.array([0.0, 0.0, margin]),
-            ellipses=scene.ellipses, polygons=scene.polygons, segments=scene.segments,
+            ellipses=scene.ellipses,
+            polygons=scene.polygons,
+            segments=scene.segments,
         )
         viol = start_violations(params, cand, grown, goal)
         ok = np.ones(k, dtype=bool) if viol is None else ~viol[1]
@@ -455,7 +463,9 @@ def _jittered_starts(params: WorldParams, rng: np.random.Generator, batch: int) 
         u = rng.uniform(-1.0, 1.0, size=(batch, params.n_robots, 3))
         cand = params.start_pose[None] + u * np.array([jit.position, jit.position, np.deg2rad(jit.heading_deg)])
         cand[..., 2] = wrap_angle(cand[..., 2])
-        viol = start_violations(params, cand, _tile_scene(params.base_scene, batch), np.repeat(params.goal[None], batch, 0))
+        viol = start_violations(
+            params, cand, _tile_scene(params.base_scene, batch), np.repeat(params.goal[None], batch, 0)
+        )
         ok = np.ones(batch, dtype=bool) if viol is None else ~viol[1]
         take = todo & ok
         poses[take] = cand[take]
@@ -552,8 +562,9 @@ def step_world(params: WorldParams, state: WorldState, actions: np.ndarray, rng:
     dt = params.dt
     a = np.clip(actions, -1.0, 1.0)
     request = a * np.stack([params.v_max, params.omega_max], -1)
-    command = limit_command(request, state.command, params.v_max, params.omega_max,
-                            params.accel_max, params.alpha_max, dt)
+    command = limit_command(
+        request, state.command, params.v_max, params.omega_max, params.accel_max, params.alpha_max, dt
+    )
     pose = integrate_arc(state.pose, command[..., 0], command[..., 1], dt)
     step = state.step + 1
     estimator = odometry.step_estimator(params.odometry, state.estimator, command, state.command, pose, dt, rng)
@@ -625,8 +636,9 @@ def replace_worlds(old: WorldState, index: np.ndarray, fresh: WorldState) -> Wor
 
     def put(cur: object, new: object) -> object:
         if dataclasses.is_dataclass(cur):
-            return type(cur)(**{f.name: put(getattr(cur, f.name), getattr(new, f.name))
-                                for f in dataclasses.fields(cur) if f.init})
+            return type(cur)(
+                **{f.name: put(getattr(cur, f.name), getattr(new, f.name)) for f in dataclasses.fields(cur) if f.init}
+            )
         out = np.array(cur, copy=True)
         out[index] = new
         return out
@@ -634,8 +646,9 @@ def replace_worlds(old: WorldState, index: np.ndarray, fresh: WorldState) -> Wor
     return put(old, fresh)
 
 
-def apply_formation_change(params: WorldParams, state: WorldState, change: FormationChange,
-                           world: int | None = None) -> WorldState:
+def apply_formation_change(
+    params: WorldParams, state: WorldState, change: FormationChange, world: int | None = None
+) -> WorldState:
     """Give ``change.follower`` a new leader and reference (all worlds, or only ``world``).
 
     The nominal pairwise distances l~_ij are recomputed, so the metrics follow the change.
@@ -672,5 +685,11 @@ def apply_formation_change(params: WorldParams, state: WorldState, change: Forma
             seen.add(k)
             k = int(leader[b, k])
     nominal = nominal_distances(leader, offset)
-    return dataclasses.replace(state, leader=leader, offset=offset, shape_code=code, nominal=nominal,
-                               pair_error=nominal - pairwise_distances(state.pose))
+    return dataclasses.replace(
+        state,
+        leader=leader,
+        offset=offset,
+        shape_code=code,
+        nominal=nominal,
+        pair_error=nominal - pairwise_distances(state.pose),
+    )

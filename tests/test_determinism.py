@@ -29,7 +29,7 @@ def _rollout(env, seed, steps, action_seed=7, reseed_each_episode=False):
                                          ("recker2020_path4", {"max_cycles": 150, "pose_source": "ekf"})])
 def test_same_seed_same_500_steps_across_resets(scenario, kw):
     a = _rollout(formation_env.parallel_env(scenario, **kw), seed=11, steps=500)
-    np.random.seed(123)  # global RNG state must not matter
+    np.random.seed(123)  # noqa: NPY002 - global RNG state must not matter
     b = _rollout(formation_env.parallel_env(scenario, **kw), seed=11, steps=500)
     assert len(a) == len(b) == 501
     for x, y in zip(a, b):
@@ -37,9 +37,9 @@ def test_same_seed_same_500_steps_across_resets(scenario, kw):
 
 
 def test_env_does_not_touch_global_rng():
-    state = np.random.get_state()
+    state = np.random.get_state()  # noqa: NPY002 - checks the global RNG is untouched
     _rollout(formation_env.parallel_env("random", max_cycles=50), seed=1, steps=60)
-    after = np.random.get_state()
+    after = np.random.get_state()  # noqa: NPY002
     assert state[0] == after[0] and np.array_equal(state[1], after[1]) and state[2:] == after[2:]
 
 

@@ -11,7 +11,8 @@ def test_core_imports_no_rl_stack():
     code = (
         "import sys\n"
         + "".join(f"import formation_env.{m}\n" for m in CORE)
-        + "bad = [m for m in ('gymnasium', 'pettingzoo', 'stable_baselines3', 'torch', 'supersuit') if m in sys.modules]\n"
+        + "rl = ('gymnasium', 'pettingzoo', 'stable_baselines3', 'torch', 'supersuit')\n"
+        "bad = [m for m in rl if m in sys.modules]\n"
         "print(','.join(bad))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
