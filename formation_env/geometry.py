@@ -69,7 +69,7 @@ _BIG = 1.0e30  # penalty that pushes invalid ray hits far beyond any range
 _BOX_TYPE = 4
 _FLOAT32_MIN_PAIRS = 1 << 17  # "auto" precision switches to float32 above this many ray-shape pairs
 _SOA_MIN_PAIRS = 1 << 15  # ray-shape pairs from which the chunked large-batch kernel is used
-_SOA_CHUNK_ELEMENTS = 1 << 19  # ray-shape pairs per chunk of the large-batch kernel
+_SOA_CHUNK_ELEMENTS = 1 << 18  # ray-shape pairs per chunk of the large-batch kernel (1 << 19 was ~5 % slower)
 
 
 def _fail(field: str, value: object, constraint: str) -> ConfigError:
@@ -417,8 +417,8 @@ _ONE_RAY = np.ones(1, dtype=np.complex128)
 
 
 def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarray | None, scene: Scene,
-           boxes: np.ndarray, include_robots: bool, details: bool, precision: str,
-           reach: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+           boxes: np.ndarray, include_robots: bool, details: bool,
+           precision: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Shared ray kernel.
 
     o: (B, N, G) complex origins x + iy; bore: (B, N, G) complex unit directions; ray_rot: (Rr,)
@@ -426,10 +426,7 @@ def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarra
     (Rr rays share each origin, e.g. the rays of a sonar cone). Returns the nearest distance over
     the Rr rays of each origin, (B, N, G), inf where nothing is hit within rmax[n] (rmax None: no
     cut-off, misses are inf or > 1e20); with ``details`` also |cos incidence| and the robot index
-    of that hit. For Rr == 1 this is simply the per-ray result. ``reach`` (N,) [m], optional and
-    only used without ``details``: hits farther than reach[n] do not matter to the caller, so the
-    large-batch kernel may skip origin-shape pairs that cannot be hit within it (those then read
-    inf instead of a distance > reach; every distance <= reach is unchanged).
+    of that hit. For Rr == 1 this is simply the per-ray result.
 
     Small problems run in one pass with complex arithmetic (few NumPy calls); large ones
     (>= _SOA_MIN_PAIRS ray-shape pairs) run in chunks of worlds with separate x/y arrays, the
@@ -447,8 +444,7 @@ def _trace(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, rmax: np.ndarra
         dtype = _pick_dtype(precision, 0)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         if per_world * b >= _SOA_MIN_PAIRS:
-            dist, cos_inc, robot = _trace_soa(o, bore, ray_rot, scene, boxes, kinds, details, dtype, per_world,
-                                              None if details else reach)
+            dist, cos_inc, robot = _trace_soa(o, bore, ray_rot, scene, boxes, kinds, details, dtype, per_world)
         else:
             cdtype = np.complex64 if dtype is np.float32 else np.complex128
             prep = scene._prep_cache.get(dtype) or scene._prepared(dtype)
@@ -496,8 +492,8 @@ def _soa_prep(scene: Scene, dtype: type) -> dict[str, np.ndarray]:
 
 
 def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scene, boxes: np.ndarray,
-               kinds: tuple[int, ...], details: bool, dtype: type, per_world: int,
-               reach: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+               kinds: tuple[int, ...], details: bool, dtype: type,
+               per_world: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Large-batch ray kernel (see :func:`_trace`); results in the (B, N, G) layout."""
     b, n, g = bore.shape
     ox = np.ascontiguousarray(o.real.transpose(1, 2, 0), dtype=dtype)  # (N, G, B)
@@ -519,17 +515,11 @@ def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scen
     chunk = max(1, min(b, _SOA_CHUNK_ELEMENTS // per_world))
     dist = np.empty((n, g, b), dtype=dtype)
     wins: list[tuple[int, dict[str, np.ndarray]]] = []
-    cone = None
-    if reach is not None and not details:
-        half = float(np.max(np.abs(np.angle(ray_rot))))  # half-width [rad] of each origin's bundle of rays
-        cone = (np.asarray(reach, dtype=dtype).reshape(n, 1, 1), np.cos(half), np.sin(half))
 
     def work(b0: int) -> None:
         sl = slice(b0, min(b, b0 + chunk))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            prune = None if cone is None else (ux[..., sl], uy[..., sl]) + cone
-            res = _soa_chunk(ox[..., sl], oy[..., sl], dx[..., sl], dy[..., sl], prep, bx, sl, kinds, details,
-                             prune)
+            res = _soa_chunk(ox[..., sl], oy[..., sl], dx[..., sl], dy[..., sl], prep, bx, sl, kinds, details)
         dist[..., sl] = res[0]
         if details:
             wins.append((b0, res[1]))
@@ -562,19 +552,12 @@ def _trace_soa(o: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, scene: Scen
 
 def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, prep: dict[str, np.ndarray],
                bx: dict[str, np.ndarray], sl: slice, kinds: tuple[int, ...],
-               details: bool, prune: tuple | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+               details: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """One chunk of the large kernel: ox, oy (N, G, Bc); dx, dy (Rr, N, G, Bc), world axis innermost.
 
     Same per-type formulas as :func:`_trace_chunk`, written with separate x/y arrays. Returns the
     nearest distance (N, G, Bc) and, with ``details``, the winner's ray, type and per-type shape
     index arrays (N, G, Bc).
-
-    ``prune`` (no details only): (ux, uy, reach, cos_h, sin_h), the bundles' boresights (N, G, Bc),
-    reach (N, 1, 1) [m] and the cosine / sine of the bundles' half-width. The other robots' boxes
-    then get a conservative per-origin bounding-circle test (:func:`_cone_disk_keep`; a sonar
-    cone sees only a few of them); when it rules out most origin-box pairs, the same slab formula
-    runs only on the remaining ones (gathered with np.flatnonzero) and the others read inf.
-    (Tried for the ellipses and walls too: their dense formulas are cheaper than test + gather.)
     """
     ft = ox.dtype
     big, nbig, zero = ft.type(_BIG), ft.type(-_BIG), ft.type(0.0)
@@ -589,16 +572,6 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         return prep[name][:, None, None, None, sl]
 
     values: list[np.ndarray | None] = [None] * 5
-    if prune is not None:
-        ux, uy, reach, cos_h, sin_h = prune
-        ox, oy, dx, dy = (np.ascontiguousarray(a) for a in (ox, oy, dx, dy))
-        dxe, dye = dx[None], dy[None]
-        if kinds[4]:
-            bsl = {k: v[:, :, 0, sl] for k, v in bx.items()}  # (N-1, N, Bc)
-            keep = _cone_disk_keep(ox, oy, ux, uy, bx["x"][..., sl], bx["y"][..., sl],
-                                   np.hypot(bx["hl"][..., sl], bx["hw"][..., sl]), reach, cos_h, sin_h)
-            values[4] = _sparse(keep, S("ZB", (n - 1, rr, n, g, bc), ft), _box_sparse, ox, oy, dx, dy,
-                                [bsl[k] for k in ("x", "y", "c", "s", "hl", "hw")], big, per_robot=True)
     if kinds[0]:  # circles
         so, sr = (kinds[0], n, g, bc), (kinds[0], rr, n, g, bc)
         wx = np.subtract(o4("cx"), ox, out=S("C0", so, ft))
@@ -621,7 +594,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
             np.multiply(t, np.greater(cc, zero)[:, None], out=t)
         values[0] = t
 
-    if kinds[1] and values[1] is None:  # ellipses in their unit-circle frames
+    if kinds[1]:  # ellipses in their unit-circle frames
         so, sr = (kinds[1], n, g, bc), (kinds[1], rr, n, g, bc)
         rx = np.subtract(o4("ex"), ox, out=S("E0", so, ft))
         ry = np.subtract(o4("ey"), oy, out=S("E1", so, ft))
@@ -684,7 +657,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.multiply(t_exit, big, out=t_exit)
         values[2] = np.maximum(t, t_exit, out=t)
 
-    if kinds[3] and values[3] is None:  # segments
+    if kinds[3]:  # segments
         so, sr = (kinds[3], n, g, bc), (kinds[3], rr, n, g, bc)
         w0x = np.subtract(o4("x0"), ox, out=S("S0", so, ft))
         w0y = np.subtract(o4("y0"), oy, out=S("S1", so, ft))
@@ -707,7 +680,7 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
         np.maximum(t, c1, out=t)
         values[3] = np.maximum(t, c0, out=t)
 
-    if kinds[4] and values[4] is None:  # the other robots' boxes (slot m: robot (n + 1 + m) % N), slab test
+    if kinds[4]:  # the other robots' boxes (slot m: robot (n + 1 + m) % N), slab test in each box frame
         so, sr = (n - 1, n, g, bc), (n - 1, rr, n, g, bc)
         c, s = bx["c"][..., sl], bx["s"][..., sl]  # (N-1, N, 1, Bc)
         rx = np.subtract(ox, bx["x"][..., sl], out=S("B0", so, ft))
@@ -771,82 +744,6 @@ def _soa_chunk(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, p
     return t, win
 
 
-_PRUNE_MARGIN = 1e-3  # [m] slack of the conservative pruning tests (float32 rounding is ~1e-6 m)
-_PRUNE_MAX_FRACTION = 0.5  # origin-shape pairs kept above which the dense formulas are cheaper
-
-
-def _cone_disk_keep(ox: np.ndarray, oy: np.ndarray, ux: np.ndarray, uy: np.ndarray, cx: np.ndarray,
-                    cy: np.ndarray, rad: np.ndarray, reach: np.ndarray, cos_h: float, sin_h: float) -> np.ndarray:
-    """Whether a ray of the bundle from o (rays within the half-width h of the unit boresight u)
-    can meet the disc (c, rad) within ``reach``: False only where none can (conservative).
-
-    From outside, a ray meets the disc only if its angle to v = c - o is at most
-    beta = asin(rad / |v|), so u . v >= |v| cos(h + beta) = cos(h) sqrt(|v|^2 - rad^2) - sin(h) rad.
-    """
-    r = rad * (1.0 + 1e-4) + _PRUNE_MARGIN
-    r2 = r * r
-    vx, vy = cx - ox, cy - oy
-    d2 = vx * vx + vy * vy
-    proj = ux * vx + uy * vy
-    lim = np.sqrt(np.maximum(d2 - r2, 0.0))
-    lim *= cos_h
-    lim -= sin_h * r + _PRUNE_MARGIN
-    keep = proj >= lim
-    keep &= d2 <= (reach + r) ** 2
-    keep |= d2 <= r2
-    return keep
-
-
-def _sparse(keep: np.ndarray, out: np.ndarray, kernel: Callable[..., np.ndarray], ox: np.ndarray, oy: np.ndarray,
-            dx: np.ndarray, dy: np.ndarray, params: list[np.ndarray], big: np.generic,
-            per_robot: bool = False) -> np.ndarray | None:
-    """Run ``kernel`` on the origin-shape pairs where ``keep`` (K, N, G, Bc); others read inf in
-    ``out`` (K, Rr, N, G, Bc). None (nothing done) when more than _PRUNE_MAX_FRACTION are kept.
-
-    ox, oy (N, G, Bc) and dx, dy (Rr, N, G, Bc) contiguous; params: shape parameters (K, Bc), or
-    (K, N, Bc) with ``per_robot`` (the boxes' slots).
-    """
-    flat = np.flatnonzero(keep)
-    if flat.size > _PRUNE_MAX_FRACTION * keep.size:
-        return None
-    kk, n, g, bc = keep.shape
-    rr = dx.shape[0]
-    no = n * g * bc
-    out.fill(np.inf)
-    if flat.size:
-        k, oi = np.divmod(flat, no)
-        pi = k * bc + oi % bc
-        if per_robot:
-            pi += (k * (n - 1) + oi // (g * bc)) * bc
-        sel = [np.ascontiguousarray(p).reshape(-1).take(pi) for p in params]
-        t = kernel(ox.reshape(-1).take(oi), oy.reshape(-1).take(oi), dx.reshape(rr, no).take(oi, axis=1),
-                   dy.reshape(rr, no).take(oi, axis=1), *sel, big)  # (Rr, M)
-        pos = k * (rr * no) + oi
-        flat_out = out.reshape(-1)
-        for r in range(rr):
-            flat_out.put(pos + r * no, t[r])
-    return out
-
-
-def _box_sparse(ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, bxx: np.ndarray,
-                bxy: np.ndarray, c: np.ndarray, s: np.ndarray, hl: np.ndarray, hw: np.ndarray,
-                big: np.generic) -> np.ndarray:
-    """The box slab formula of :func:`_soa_chunk` (same operations) on gathered pairs."""
-    rx, ry = ox - bxx, oy - bxy
-    u = c * rx + s * ry
-    w = c * ry - s * rx
-    lu, hu = np.negative(hl) - u, hl - u
-    lw, hw = np.negative(hw) - w, hw - w
-    du = np.reciprocal(c * dx + s * dy)
-    dw = np.reciprocal(c * dy - s * dx)
-    a1, a2 = lu * du, hu * du
-    b1, b2 = lw * dw, hw * dw
-    t = np.fmax(np.fmin(a1, a2), np.fmin(b1, b2))
-    t_exit = np.fmin(np.fmax(a1, a2), np.fmax(b1, b2))
-    t = np.maximum(t, 0.0)
-    return np.maximum(t, (t - t_exit) * big)
-
-
 _OWN_CACHE: dict[tuple[int, type], np.ndarray] = {}
 _POOL: list = [None, 0, 0]  # executor, its pid, its size
 
@@ -880,7 +777,7 @@ def _default_threads() -> int:
 _NUM_THREADS = _default_threads()
 
 
-def _run_chunks(work: Callable[[int], None], starts: range) -> None:
+def _run_chunks(work: Callable[[int], None], starts: Sequence[int]) -> None:
     """Run work(b0) for every chunk start, on a thread pool when several threads are allowed.
 
     NumPy releases the GIL inside its ufunc loops, so chunks overlap on several cores. The pool is
@@ -1294,6 +1191,7 @@ _ELLIPSE_POLYGON_MAX_CORNERS = 256  # more corner-ellipse pairs than this (per c
 _CLEARANCE_CHUNK = 1 << 17  # candidate-direction elements per chunk of worlds
 _BROAD_MIN_BOXES = 64  # boxes per chunk from which segment / ellipse clearances use a broad phase
 _BROAD_MARGIN = 1e-6  # [m] slack on the broad-phase bounds (covers their rounding)
+_BROAD_GROUP_BOXES = 1 << 13  # boxes per group of broad-phase clearance chunks run together
 _NEXT4 = np.array([1, 2, 3, 0])
 _FACE_AXIS = np.array([False, True, False, True])[:, None, None, None]  # faces whose normal is the body's y
 _TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -1623,11 +1521,24 @@ def clearances(boxes: np.ndarray, scene: Scene) -> Clearance:
         d = np.empty((b, pairs))
         o = np.empty((b, pairs), dtype=bool)
 
+        # Whole chunks that take the broad phase run several at a time: the per-world formulas
+        # depend only on which path a chunk takes, and a larger chunk takes the same path.
+        ke = scene.ellipses.shape[1]
+        group = 1
+        if chunk * n >= _BROAD_MIN_BOXES and (ke == 0 or 4 * chunk * n * ke > _ELLIPSE_POLYGON_MAX_CORNERS):
+            group = max(1, _BROAD_GROUP_BOXES // (chunk * n))
+        stops = list(range(0, (b // chunk) * chunk + 1, chunk * group))
+        if stops[-1] != (b // chunk) * chunk:
+            stops.append((b // chunk) * chunk)
+        if stops[-1] != b:
+            stops.append(b)  # the partial last chunk on its own
+        ends = dict(zip(stops[:-1], stops[1:]))
+
         def work(b0: int) -> None:
-            sl = slice(b0, min(b, b0 + chunk))
+            sl = slice(b0, ends[b0])
             obstacle[sl], d[sl], o[sl] = _clearance_chunk(boxes[sl], obs.take(sl))
 
-        _run_chunks(work, range(0, b, chunk))
+        _run_chunks(work, stops[:-1])
     robots = np.full((b, n, n), np.inf)
     overlap = np.zeros((b, n, n), dtype=bool)
     if n > 1:

@@ -300,8 +300,7 @@ def sense(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scen
     o = (poses[..., 0:1] + 1j * poses[..., 1:2]) + rot * d["mount"]  # transducer positions (B, N, S)
     bore = rot * d["mount_rot"]  # boresight directions (B, N, S); the cone's rays are ray_rot * bore
     dropout = params.dropout_probability > 0.0
-    t, cos_inc, _ = _trace(o, bore, d["ray_rot"], None, scene, boxes, True, dropout, params.precision,
-                           params.range_max)
+    t, cos_inc, _ = _trace(o, bore, d["ray_rot"], None, scene, boxes, True, dropout, params.precision)
     rmin, rmax = d["rmin"], d["rmax"]
     echo = t <= rmax  # else no echo: range_max
     r = np.minimum(t, rmax)

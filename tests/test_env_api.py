@@ -1,5 +1,7 @@
 """PettingZoo conformance and our own contract checks over every packaged scenario."""
 
+import functools
+import types
 import warnings
 
 import numpy as np
@@ -32,7 +34,13 @@ def test_aec_api(scenario, kw):
 
 
 def test_max_cycles_render_state():
-    max_cycles_test(formation_v0)
+    # max_cycles_test samples unseeded random actions; in the default Fujimori Triangle (5 cm gaps)
+    # a random action can collide within 4 steps and end the episode early, so use a spread formation
+    wide = types.SimpleNamespace(
+        parallel_env=functools.partial(formation_v0.parallel_env, "recker2020_lissajous6"),
+        env=functools.partial(formation_v0.env, "recker2020_lissajous6"),
+    )
+    max_cycles_test(wide)
     render_test(lambda render_mode=None: formation_env.env("random", render_mode=render_mode))
     state_test(formation_env.env("random"), formation_env.parallel_env("random"))
 

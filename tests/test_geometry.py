@@ -471,10 +471,12 @@ def _polygon_distance_reference(pa: np.ndarray, pb: np.ndarray) -> float:
     return min(vertex_edge(pa, pb), vertex_edge(pb, pa))
 
 
-@pytest.mark.parametrize("corner_method", ["polygon", "newton"])
+@pytest.mark.parametrize("corner_method", ["polygon", "newton", "broad"])
 def test_clearances_equal_reference_on_random_worlds(corner_method: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    if corner_method == "newton":  # the large-batch method for box-corner-to-ellipse distances
+    if corner_method != "polygon":  # the large-batch method for box-corner-to-ellipse distances
         monkeypatch.setattr(G, "_ELLIPSE_POLYGON_MAX_CORNERS", 0)
+    if corner_method == "broad":  # the large-batch broad phase and vertex box-box distances
+        monkeypatch.setattr(G, "_BROAD_MIN_BOXES", 0)
     rng = np.random.default_rng(11)
     scene, poses, boxes = random_world(rng, batch=3, n=4)
     cl = clearances(boxes, scene)
@@ -494,7 +496,7 @@ def test_clearances_equal_reference_on_random_worlds(corner_method: str, monkeyp
                 ref = min(ref, _polygon_distance_reference(corners[w, i], poly))
             for x0, y0, x1, y1 in scene.segments[w]:
                 ref = min(ref, _polygon_distance_reference(corners[w, i], np.array([[x0, y0], [x1, y1]])))
-            if corner_method == "newton":
+            if corner_method != "polygon":
                 assert cl.obstacle[w, i] == pytest.approx(ref, abs=1e-6)
             else:  # circumscribed 128-gon: never above the truth, low by at most 3.0e-4 * max(a, b)
                 tol = 3.0e-4 * scene.ellipses[w, :, 2:4].max()
@@ -525,3 +527,61 @@ def test_points_clearance_known_values() -> None:
         points_clearance(pts, -1.0, s)
     with pytest.raises(ConfigError, match="points"):
         points_clearance(np.zeros((1, 2)), 0.0, s)
+
+
+def _clearances_full_path(boxes: np.ndarray, scene: Scene, monkeypatch: pytest.MonkeyPatch):
+    """clearances() without the broad phase (every pair exact, SAT box-box), in one chunk."""
+    with monkeypatch.context() as m:
+        m.setattr(G, "_BROAD_MIN_BOXES", 10**9)
+        m.setattr(G, "_CLEARANCE_CHUNK", 1 << 40)
+        return clearances(boxes, scene)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_broad_phase_equals_full_path_on_large_batch(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    # 60 worlds x 4 robots: the broad phase (gathered exact distances) and the vertex box-box route run
+    monkeypatch.setattr(G, "_ELLIPSE_POLYGON_MAX_CORNERS", 0)  # the same (Newton) corners on both sides
+    rng = np.random.default_rng(seed)
+    scene, _, boxes = random_world(rng, batch=60, n=4)
+    cl = clearances(boxes, scene)
+    ref = _clearances_full_path(boxes, scene, monkeypatch)
+    np.testing.assert_array_equal(cl.obstacle, ref.obstacle)  # the same formulas on the kept pairs
+    np.testing.assert_array_equal(cl.obstacle_collision, ref.obstacle_collision)
+    np.testing.assert_allclose(cl.robots, ref.robots, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(cl.robot_collision, ref.robot_collision)
+    assert cl.obstacle_collision.any() and not cl.obstacle_collision.all()
+    assert cl.robot_collision.any() and (cl.robots[np.isfinite(cl.robots)] > 0.5).any()
+
+
+def test_grouped_clearance_chunks_equal_one_chunk(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(5)
+    scene, _, boxes = random_world(rng, batch=131, n=3)
+    monkeypatch.setattr(G, "_ELLIPSE_POLYGON_MAX_CORNERS", 0)
+    ref = _clearances_full_path(boxes, scene, monkeypatch)
+    per_world = 20 * 3 + 3 * (4 * scene.segments.shape[1] + (2 + 5 * scene.polygons.shape[2]) * scene.polygons.shape[1]
+                              + 40 * scene.ellipses.shape[1] + 2 * scene.circles.shape[1])
+    monkeypatch.setattr(G, "_CLEARANCE_CHUNK", 30 * per_world)  # chunks of 30 worlds (90 boxes), tail of 11
+    monkeypatch.setattr(G, "_BROAD_GROUP_BOXES", 200)  # groups of 2 chunks
+    cl = clearances(boxes, scene)
+    np.testing.assert_array_equal(cl.obstacle, ref.obstacle)
+    np.testing.assert_allclose(cl.robots, ref.robots, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(cl.robot_collision, ref.robot_collision)
+
+
+def test_vertex_box_box_gap_equals_separating_axis_route() -> None:
+    rng = np.random.default_rng(6)
+    b = 4000
+    boxes = np.concatenate([rng.uniform(-1, 1, (b, 2, 2)), rng.uniform(-4, 4, (b, 2, 1)),
+                            rng.uniform(0.05, 0.4, (b, 2, 2))], -1)
+    # touching pairs: box 1 placed flush against box 0's front face (same heading)
+    boxes[:50, 1] = boxes[:50, 0]
+    boxes[:50, 1, 0] += np.cos(boxes[:50, 0, 2]) * 2 * boxes[:50, 0, 3]
+    boxes[:50, 1, 1] += np.sin(boxes[:50, 0, 2]) * 2 * boxes[:50, 0, 3]
+    c, rot, hl, hw, k = G._box_frame(boxes)
+    args = (c[:, :1], rot[:, :1], hl[:, :1], hw[:, :1], k[:, :, :1], c[:, 1:], rot[:, 1:], hl[:, 1:], hw[:, 1:],
+            k[:, :, 1:])
+    d0, o0 = G._box_box_gap(*args)
+    d1, o1 = G._box_box_gap_vertex(*args)
+    np.testing.assert_allclose(d1, d0, rtol=0, atol=1e-12)
+    assert np.array_equal(o1[50:], o0[50:]) and 0.05 < o0.mean() < 0.95
+    assert np.all(d1[:50] < 1e-12)  # touching: distance 0 (either route may call it overlap)
