@@ -115,7 +115,7 @@ _ADJ_INDEX = np.array(
         [7, 8, 4, 8, 6, 5, 6, 7, 3],
     ]
 )
-_BIG_BATCH = 64  # from this many robots on, matmul operands are made contiguous first
+_BIG_BATCH = 64  # above this many robots (B * N), step_estimator works on (B*N,) columns where it pays
 
 # scalar noise magnitudes multiplied by OdometryParams.scaled
 _NOISE_FIELDS = (
@@ -320,8 +320,6 @@ class OdometryParams:
         slip *= self.slip_std
         c = {
             "m2_t": np.ascontiguousarray(np.swapaxes(m2, -1, -2)),
-            "ft0": ft0,
-            "q_dt": np.diag(np.asarray(self.ekf_process_noise) * dt),
             # scale of the 8 normals: wheel rel (x s later), wheel abs (2), bias walk, gyro, accel x, y
             "nscale": np.array(
                 [1.0, 1.0, self.wheel_noise_abs, self.wheel_noise_abs, self.gyro_bias_walk * np.sqrt(dt)]
@@ -330,14 +328,10 @@ class OdometryParams:
             "slip": slip,
             "imu_map": imu_map,
             "q_map": q_map,
-            "q_mask": np.array([1.0, 1.0, 0.0]),
-            "q_one": np.array([0.0, 0.0, 1.0]),
             "r_const": r_const,
             "r_map": r_map,
             "r_ay": self.accel_noise_std**2 + _R_FLOOR,
             "eye": np.eye(K_STATE),
-            "off2": np.array([0.0, -0.5 * np.pi]),  # cos(m + off2) = cos m, sin m
-            "perp": np.array([[-1.0, 1.0], [-0.5 * dt, 0.5 * dt]]),
             "gt": (self.pose_source == 0)[:, None],
             "robots": np.arange(n),
             "src_index": self.pose_source.copy(),
@@ -345,6 +339,7 @@ class OdometryParams:
             "any_gt": bool(np.any(self.pose_source == 0)),
             "q_diag": np.asarray(self.ekf_process_noise) * dt,
             "ft0_flat": ft0.reshape(36),
+            "perp": np.array([[-1.0, 1.0], [-0.5 * dt, 0.5 * dt]]),
         }
         # all robots share r and b: the per-robot constant matrices collapse to one 2-D matrix, so
         # their products run as one BLAS call on the flat (B*N, .) arrays
@@ -548,7 +543,6 @@ def step_estimator(
     # innovation covariance S stays well conditioned when the noise is tiny; R' = cov(z').
     x = state.ekf_mean.reshape(m, K_STATE)
     p = state.ekf_cov.reshape(m, K_STATE, K_STATE)
-    pf = p.reshape(m, K_STATE * K_STATE)
     zp = _per_robot(phi, c["m2_t"], c["m2_t0"], same, n)
     zp[:, 2] += imu[:, 0]
     y = zp - x[:, 3:]
@@ -559,8 +553,12 @@ def step_estimator(
     q *= q
     q[:, 0:2] *= (s2 + params.radius_error_std**2)[:, None]
     rpf = _per_robot(q, c["r_map"], c["r_map0"], same, n)
-    rpf.reshape(m // n, n, 9)[...] += c["r_const"].reshape(n, 9)
+    if same:
+        rpf += c["r_const0"]
+    else:
+        rpf.reshape(m // n, n, 9)[...] += c["r_const"].reshape(n, 9)
     if big:  # closed-form inverse of the symmetric S = P_bb + R' on (M,) columns
+        pf = p.reshape(m, K_STATE * K_STATE)
         s00, s01, s02, s11, s12, s22 = (pf[:, _BB_FLAT[i]] + rpf[:, i] for i in (0, 1, 2, 4, 5, 8))
         a00 = s11 * s22 - s12 * s12
         a01 = s02 * s12 - s01 * s22
@@ -569,41 +567,35 @@ def step_estimator(
         adj = np.empty((m, 9))
         for k, a in enumerate((a00, a01, a02, a01, s00 * s22 - s02 * s02, s01 * s02 - s00 * s12)):
             np.multiply(a, rdet, out=adj[:, k])
-        np.multiply(adj[:, 2], 1.0, out=adj[:, 6])
-        np.multiply(adj[:, 5], 1.0, out=adj[:, 7])
+        adj[:, 6] = adj[:, 2]
+        adj[:, 7] = adj[:, 5]
         np.multiply(s00 * s11 - s01 * s01, rdet, out=adj[:, 8])
     else:
-        sf = pf[:, _BB_FLAT] + rpf  # S = P_bb + R' (flattened 3x3)
+        sf = (p[:, 3:, 3:] + rpf.reshape(m, 3, 3)).reshape(m, 9)  # S = P_bb + R' (flattened 3x3)
         t = sf[:, _ADJ_INDEX]
         t = t[:, 0:2, :] * t[:, 2:4, :]
         adj = t[:, 0, :] - t[:, 1, :]  # adjugate of S
-        adj /= (sf[:, None, 0:3] @ adj[:, 0::3, None])[:, 0]  # S^-1 = adj / det
-    gain_t = adj.reshape(m, 3, 3) @ p[:, 3:, :]  # K^T (m,3,6)
+        det = sf[:, None, 0:3] @ adj[:, 0::3, None]  # (m,1,1)
+    gain_t = adj.reshape(m, 3, 3) @ p[:, 3:, :]  # K^T (m,3,6); S^-1 = adj / det
+    if not big:
+        gain_t /= det
     x = x + (np.einsum("mi,mij->mj", y, gain_t) if big else (y[:, None, :] @ gain_t)[:, 0, :])
     rp = rpf.reshape(m, 3, 3)
     if params.ekf_use_accel:
         x, p, gain_t, rp = _accel_update(x, p, gain_t, rp, imu[:, 2], c)
 
-    # --- odometry and EKF pose along their arcs (stacked on axis 1: 0 odometry, 1 EKF)
-    pose2 = np.concatenate((state.odom_pose.reshape(m, 1, 3), x[:, None, 0:3]), axis=1)
-    vel2 = np.concatenate((zp[:, None, 0:2], x[:, None, 3:5]), axis=1)
-    half = vel2[..., 1] * (0.5 * dt)
+    # --- odometry and EKF pose along their arcs, as (2, M) arrays: row 0 odometry, row 1 EKF
+    arcs = np.concatenate((state.odom_pose.reshape(m, 3), zp[:, 0:2], x[:, 0:5]), axis=1).T.reshape(2, 5, m)
+    half = arcs[:, 4] * (0.5 * dt)
     ha = np.abs(half) + 1e-300
     dtch = np.sin(ha) / ha * dt  # dt * sin(h) / h
-    dist = vel2[..., 0] * dtch
-    mid = pose2[..., 2] + half
-    if big:
-        cs = np.empty((m, 2, 2))
-        np.cos(mid, out=cs[..., 0])
-        np.sin(mid, out=cs[..., 1])
-    else:
-        cs = np.cos(mid[..., None] + c["off2"])  # cos, sin of the mid heading
-    step = dist[..., None] * cs  # (dx, dy)
-    new2 = np.empty((m, 2, 3))
-    np.add(pose2[..., 0:2], step, out=new2[..., 0:2])
-    new2[..., 2] = (mid + half + np.pi) % _TWO_PI - np.pi
-    xn = np.concatenate((new2[:, 1], x[:, 3:]), axis=1)
-    new2.flags.writeable = False  # odom_pose and estimate may be views of it
+    dist = arcs[:, 3] * dtch
+    mid = arcs[:, 2] + half
+    cos_m, sin_m = np.cos(mid), np.sin(mid)
+    new2 = np.empty((2, m, 3))  # new poses
+    nx, ny, nth = new2[..., 0], new2[..., 1], new2[..., 2]
+    np.multiply(dist, cos_m, out=nx)  # dx
+    np.multiply(dist, sin_m, out=ny)  # dy
 
     # --- EKF covariance: Joseph form and propagation in one, P <- G P G^T + (F K) R' (F K)^T + Q with
     # G = F (I - K H); F is the arc Jacobian at the updated mean (built transposed, all contiguous).
@@ -611,18 +603,26 @@ def step_estimator(
     lt = np.empty((m, 9, K_STATE))
     ltf = lt.reshape(m, 9 * K_STATE)
     ltf[:, :36] = c["ft0_flat"]
-    # F^T[2, 0:2], F^T[4, 0:2] = (1, dt/2) d (-sin, cos); F^T[3, 0:2] = dt chord (cos, sin)
+    # F^T[2, 0:2], F^T[4, 0:2] = (1, dt/2) d (-sin, cos); F^T[3, 0:2] = dt chord (cos, sin) of the EKF arc
     if big:  # (M,) columns: no loops over tiny inner dimensions
-        sx, sy = step[:, 1, 0], step[:, 1, 1]
-        np.negative(sy, out=ltf[:, 12])
-        ltf[:, 13] = sx
-        np.multiply(sy, -0.5 * dt, out=ltf[:, 24])
-        np.multiply(sx, 0.5 * dt, out=ltf[:, 25])
-        np.multiply(cs[:, 1, 0], dtch[:, 1], out=ltf[:, 18])
-        np.multiply(cs[:, 1, 1], dtch[:, 1], out=ltf[:, 19])
-    else:
-        np.multiply(step[:, 1, None, ::-1], c["perp"], out=lt[:, 2:5:2, 0:2])
-        np.multiply(cs[:, 1], dtch[:, 1, None], out=lt[:, 3, 0:2])
+        np.negative(ny[1], out=ltf[:, 12])
+        ltf[:, 13] = nx[1]
+        np.multiply(ny[1], -0.5 * dt, out=ltf[:, 24])
+        np.multiply(nx[1], 0.5 * dt, out=ltf[:, 25])
+    else:  # (dy, dx) of the EKF arc times [[-1, 1], [-dt/2, dt/2]]
+        np.multiply(new2[1, :, None, 1::-1], c["perp"], out=lt[:, 2:5:2, 0:2])
+    np.multiply(cos_m[1], dtch[1], out=ltf[:, 18])
+    np.multiply(sin_m[1], dtch[1], out=ltf[:, 19])
+
+    nx += arcs[:, 0]
+    ny += arcs[:, 1]
+    mid += half
+    mid += np.pi
+    np.remainder(mid, _TWO_PI, out=mid)
+    np.subtract(mid, np.pi, out=nth)
+    xn = np.concatenate((new2[1], x[:, 3:]), axis=1)
+    new2.flags.writeable = False  # odom_pose and estimate may be views of it
+
     g_t = lt[:, :6]
     fk_t = lt[:, 6:]
     np.matmul(gain_t, g_t, out=fk_t)  # (F K)^T
@@ -631,7 +631,7 @@ def step_estimator(
     np.matmul(p, g_t, out=nn[:, :6])
     np.matmul(rp, fk_t, out=nn[:, 6:])
     raw = np.swapaxes(lt, -1, -2) @ nn
-    w = raw + np.swapaxes(raw, -1, -2)
+    w = raw + np.swapaxes(raw, -1, -2)  # exactly symmetric
     w *= 0.5
     wf = w.reshape(m, K_STATE * K_STATE)
     if big:
@@ -641,16 +641,16 @@ def step_estimator(
         wf[:, ::7] += c["q_diag"]
     p_sym = w.reshape(state.ekf_cov.shape)
 
-    odom = new2[:, 0].reshape(shape + (3,))
+    odom = new2[0].reshape(shape + (3,))
     uniform = c["uniform"]
     if uniform == 0:
         estimate = true_pose.copy()
     elif uniform == 1:
         estimate = odom
     elif uniform == 2:
-        estimate = new2[:, 1].reshape(shape + (3,))
+        estimate = new2[1].reshape(shape + (3,))
     else:
-        both = new2.reshape(shape + (2, 3))
+        both = np.swapaxes(new2, 0, 1).reshape(shape + (2, 3))
         estimate = np.concatenate((true_pose[..., None, :], both), axis=-2)[:, c["robots"], c["src_index"]]
     vel_est = zp[:, 0:2].reshape(shape + (2,))
     return EstimatorState(

@@ -540,3 +540,32 @@ def test_call_validation() -> None:
         od.step_estimator(params, state, u[:1], u[:1], np.zeros((2, 3, 3)), DT, rng)
     with pytest.raises(ConfigError, match=r"scaled.factor: -1.0 must be finite"):
         params.scaled(-1.0)
+
+
+@pytest.mark.parametrize("use_accel", [False, True])
+def test_large_batch_same_geometry_equals_single_worlds_and_reference(use_accel: bool) -> None:
+    """B * N above the large-batch threshold with identical robots (the shared-matrix BLAS path) equals
+    B = 1 runs (the small-batch path) and the plain per-robot reference loop."""
+    params = mir_params(
+        3, source=[2, 1, 2], ekf_use_accel=use_accel, wheel_noise_rel=0.05, slip_std=0.1, gyro_noise_std=0.01
+    )
+    b, n = 25, 3
+    assert b * n > od._BIG_BATCH
+    gen = np.random.default_rng(4)
+    cmds = np.repeat(gen.uniform(-0.6, 0.6, (6, b, n, 2)), 8, axis=0)
+    start = gen.uniform(-2, 2, (b, n, 3))
+    rec = RecordingRng(3)
+    _, states = drive(params, cmds, b, rec, start=start)
+    last = states[-1]
+    for w in (0, 13, b - 1):
+        _, single = drive(params, cmds[:, w : w + 1], 1, ReplayRng(rec.draws, slice(w, w + 1)), start=start[w : w + 1])
+        for f in fields(od.EstimatorState):
+            np.testing.assert_allclose(getattr(single[-1], f.name)[0], getattr(last, f.name)[w], rtol=1e-12, atol=1e-14)
+    p = last.ekf_cov
+    assert np.array_equal(p, np.swapaxes(p, -1, -2))
+    ref = _reference_run(params, cmds[:, :1], start[:1], [d[:1] for d in rec.draws])
+    for i, (odom, x, cov, vel, _bias) in enumerate(ref):
+        np.testing.assert_allclose(last.odom_pose[0, i], odom, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(last.ekf_mean[0, i], x, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(last.ekf_cov[0, i], cov, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(last.velocity_estimate[0, i], vel, rtol=1e-12, atol=1e-14)
