@@ -64,6 +64,7 @@ TABLE_COLUMNS = (
     "collisions",
     "success",
     "return",
+    "time_s",
 )
 
 
@@ -147,11 +148,12 @@ def episode_row(
         "success": bool(episode_success(summary, has_goal)),
         "return": float(np.mean(rets)) if rets else float("nan"),
         "steps": int(summary["steps"]),
+        "time_s": float(summary["episode_time"]),
     }
 
 
 def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Per method: number of episodes, mean and std of MDE/MAX [mm], mean collisions, success rate, return."""
+    """Per method: episodes, mean and std of MDE/MAX [mm], mean collisions, success rate, return, time [s]."""
     out = []
     for method in dict.fromkeys(r["method"] for r in rows):
         sel = [r for r in rows if r["method"] == method]
@@ -170,6 +172,7 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "collisions": float(col("collisions").mean()),
                 "success": float(col("success").mean()),
                 "return": float(col("return").mean()),
+                "time_s": float(col("time_s").mean()) if all("time_s" in r for r in sel) else float("nan"),
             }
         )
     return out
@@ -178,14 +181,15 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 def markdown_table(summary: Sequence[Mapping[str, Any]]) -> str:
     """The summary as a Markdown table (MDE = RMS distance error, mean over pairs)."""
     lines = [
-        "| method | episodes | MDE RMS [mm] | MAX [mm] | collisions / episode | success | return |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| method | episodes | MDE RMS [mm] | MAX [mm] | collisions / episode | success | episode time [s] "
+        "| return |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in summary:
         lines.append(
             f"| {r['method']} | {r['episodes']} | {r['mde_mm']:.1f} ± {r['mde_mm_std']:.1f} | "
             f"{r['max_mm']:.1f} ± {r['max_mm_std']:.1f} | {r['collisions']:.2f} | "
-            f"{100 * r['success']:.0f}% | {r['return']:.4f} |"
+            f"{100 * r['success']:.0f}% | {r['time_s']:.1f} | {r['return']:.4f} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -39,6 +39,9 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
                     overrides, e.g. the real task when training on a variant)
 ``checkpoint_every`` steps between checkpoints (0: none)
 ``wall_budget_s``   stop training (and save) after this many seconds (0: no limit)
+``stop_after_steps`` stop (and save) at this many steps while the schedules still use
+                    ``total_steps`` (0: off); set it to a budget-stopped run's ``timesteps`` to
+                    reproduce that run exactly
 ==================  ==========================================================================
 
 Outputs: ``config.yaml`` (resolved), ``tb/`` (TensorBoard), ``checkpoints/``, ``eval_curve.csv``
@@ -94,6 +97,7 @@ DEFAULTS: dict[str, Any] = {
     "eval": {"every_steps": 0, "seeds": [1000], "overrides": {}},
     "checkpoint_every": 0,
     "wall_budget_s": 0,
+    "stop_after_steps": 0,
 }
 VIEWS = ("native", "supersuit", "follower")
 ALGOS = ("ppo", "sac")
@@ -136,7 +140,7 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         v = cfg[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ConfigError(f"config.{key} must be an integer >= 1, got {v!r}")
-    for key in ("seed", "checkpoint_every"):
+    for key in ("seed", "checkpoint_every", "stop_after_steps"):
         v = cfg[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise ConfigError(f"config.{key} must be an integer >= 0, got {v!r}")
@@ -269,6 +273,7 @@ def _eval_callback_class() -> type:
         def __init__(self, cfg: Mapping[str, Any], out: Path, every: int, budget_s: float) -> None:
             super().__init__()
             self.cfg, self.out, self.every, self.budget_s = cfg, out, every, budget_s
+            self.stop_after = int(cfg.get("stop_after_steps", 0))
             self.next_eval = every if every > 0 else None
             self.best = float("inf")
             self.t0 = time.perf_counter()
@@ -331,7 +336,7 @@ def _eval_callback_class() -> type:
             if self.budget_s and time.perf_counter() - self.t0 > self.budget_s:
                 self.stopped_by_budget = True
                 return False
-            return True
+            return not (self.stop_after and self.num_timesteps >= self.stop_after)
 
     return FormationEvalCallback
 

@@ -51,6 +51,7 @@ __all__ = [
     "load_scenario",
     "parallel_env",
     "raw_env",
+    "register_envs",
     "run_episode",
     "__version__",
 ]
@@ -84,3 +85,22 @@ def run_episode(*args: Any, **kwargs: Any) -> Any:
     from formation_env.episode import run_episode as _run
 
     return _run(*args, **kwargs)
+
+
+def register_envs() -> list[str]:
+    """Register formation_env's Gymnasium ids (``formation_env/Follower-v0`` ...); idempotent."""
+    from formation_env.gym_registration import register_envs as _register
+
+    return _register()
+
+
+def _register_gymnasium_ids() -> None:
+    """Register the Gymnasium ids on import when Gymnasium is installed (the core works without it)."""
+    try:
+        import gymnasium  # noqa: F401
+    except ImportError:
+        return
+    register_envs()
+
+
+_register_gymnasium_ids()

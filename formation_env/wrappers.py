@@ -15,11 +15,17 @@ Three ways to train on the same core, all with the reward of :mod:`formation_env
   Non-learning agents are driven by a **vectorised scripted rule** when one exists for their
   policy (``trajectory-leader``, ``goal-seeker``, ``idle``: see :data:`VECTORISED_RULES`), else by
   one scripted :class:`~formation_env.policies.Policy` per world and agent, stepped in a Python
-  loop over worlds (``scripted="per_world"``; it builds the sensor packets of those worlds every
-  step, which costs about 0.1-0.5 ms per world and step on one core).
+  loop over worlds (``scripted="per_world"``). That loop builds the worlds' sensor packets every
+  step (0.03-0.12 ms per world on one core) and runs the policies (``navigator-leader`` about
+  0.1 ms, ``cartesian`` about 0.25 ms per agent, per world and step); the batched core itself
+  takes about 1.6 ms per step for 16 worlds.
 * :func:`supersuit_vec_env` — the standard PettingZoo route, SuperSuit's
   ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` over
   :func:`formation_env.parallel_env`: **every** agent, the leader included, is a learning row.
+
+Also: :class:`ConcatVecEnv` (several VecEnvs, e.g. scenario variants, side by side) and
+:class:`FormationFeaturesExtractor` / :func:`formation_policy_kwargs` (a parameter-free SB3
+feature layer: own-frame target error and feed-forward velocity computed from the observation).
 
 Stable-Baselines3 (and torch) are imported only when a VecEnv view is built; ``import
 formation_env.wrappers`` needs gymnasium and numpy only.

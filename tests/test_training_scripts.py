@@ -228,8 +228,12 @@ def test_sac_option_and_formation_features_train_and_reload(tmp_path):
         policy_features="formation",
         total_steps=300,
         train_variants=[{}],
-        algo_kwargs={"learning_starts": 100, "batch_size": 32, "buffer_size": 2000,
-                     "policy_kwargs": {"net_arch": [16, 16]}},
+        algo_kwargs={
+            "learning_starts": 100,
+            "batch_size": 32,
+            "buffer_size": 2000,
+            "policy_kwargs": {"net_arch": [16, 16]},
+        },
         eval={"every_steps": 0, "seeds": [2]},
         checkpoint_every=0,
     )
@@ -244,3 +248,16 @@ def test_packaged_configs_load():
     for path in sorted((BASELINES / "configs").glob("*.yaml")):
         cfg = train.load_config(path)
         assert cfg["name"] == path.stem
+
+
+def test_stop_after_steps_stops_early_but_keeps_the_schedule(tmp_path):
+    cfg_path = _tiny_config(
+        tmp_path,
+        eval={"every_steps": 0, "seeds": []},
+        checkpoint_every=0,
+        lr_schedule="linear",
+        stop_after_steps=210,
+    )
+    assert train.main([str(cfg_path), "--out", str(tmp_path), "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "tiny" / "seed_3" / "summary.json").read_text())
+    assert summary["timesteps"] == 210 and summary["stopped_by_budget"] is False

@@ -466,7 +466,9 @@ def test_formation_features_equal_the_ground_truth_target_error():
     from formation_env.wrappers import formation_policy_kwargs
 
     kw = formation_policy_kwargs(LISSAJOUS, observation=OBS)
-    env = FormationParallelEnv(LISSAJOUS, observation=OBS, start_jitter={"position": 0.3, "heading_deg": 20.0})
+    env = FormationParallelEnv(
+        LISSAJOUS, observation=OBS, start_jitter={"position": 0.3, "heading_deg": 20.0}
+    )
     obs, _ = env.reset(seed=4)
     for _ in range(5):  # let the leader move so the feed-forward terms are non-zero
         obs, *_ = env.step({a: np.array([0.3, 0.2], np.float32) for a in env.agents})
@@ -497,3 +499,32 @@ def test_formation_features_need_the_leader_block():
 
     with pytest.raises(ConfigError, match="include_leader_broadcast"):
         formation_policy_kwargs("fujimori2018_large_obstacle")
+
+
+def test_per_world_form_change_matches_the_follower_env():
+    """Navigator followers request Triangle -> Line; both views apply it to the same world and step."""
+    from formation_env.wrappers import FormationVecEnv
+
+    seed, steps = 0, 230
+    scen = "fujimori2018_large_obstacle"
+    fenv = FollowerEnv(scen, agent="follower_1", policies="navigator", info_packets=True, max_cycles=steps)
+    venv = FormationVecEnv(
+        scen, num_worlds=1, learning_agents="follower_1", policies="navigator", seed=seed, max_cycles=steps
+    )
+    _, info = fenv.reset(seed=seed)
+    venv.reset()
+    learner = make("navigator")  # drives the learner's seat in both views
+    seeds = np.random.default_rng([seed, 1]).integers(2**63, size=3)
+    learner.reset(info["packet"], np.random.default_rng(int(seeds[2])))
+    changed = None
+    for t in range(steps - 1):
+        a = learner.act(info["packet"])
+        obs_f, rew_f, _, _, info = fenv.step(a)
+        obs_v, rew_v, done_v, _ = venv.step(a[None])
+        assert not done_v[0]
+        np.testing.assert_array_equal(venv.benv.state.leader, fenv.env.world.leader)
+        np.testing.assert_allclose(obs_v[0], obs_f, atol=1e-6)
+        assert rew_v[0] == pytest.approx(np.float32(rew_f), rel=1e-6, abs=1e-12)
+        if changed is None and fenv.env.world.leader[0, 1] != 0:
+            changed = t
+    assert changed is not None  # follower_0 switched to follow follower_1 (Form Change) during the run

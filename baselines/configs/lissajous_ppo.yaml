@@ -1,0 +1,39 @@
+# (a) Five followers keep the Recker et al. (2020) Lissajous formation behind the trajectory leader.
+# One shared PPO policy (all followers learn); the leader runs the vectorised trajectory-leader rule.
+# Trained on shorter / mirrored / faster variants of the task, evaluated on the real scenario
+# (one full period, 4189 steps of 0.05 s). See docs/rl.md for the results.
+name: lissajous_ppo
+algo: ppo
+view: native
+scenario: recker2020_lissajous6
+learning_agents: followers
+leader_policy: trajectory-leader
+policy_features: formation        # parameter-free target-error / feed-forward layer (docs/rl.md)
+observation: {include_pose: false, include_goal: false, include_leader_broadcast: true, position_scale: 4.0}
+reward: {pairs: all, w_mde: 1000.0, w_max: 1.0, w_shaping: 20.0}
+train_variants:                   # num_worlds worlds each
+  - {max_cycles: 200, start_jitter: {position: 0.4, heading_deg: 20.0}}               # recover from offsets
+  - {max_cycles: 900, start_jitter: {position: 0.05, heading_deg: 3.0}}               # real figure, first 45 s
+  - {max_cycles: 900, start_jitter: {position: 0.05, heading_deg: 3.0},
+     task: {trajectory: {amplitude: [3.0, -3.0]}}}                                    # mirrored: left turns
+  - {max_cycles: 600, task: {trajectory: {omega: 0.045, phase: 1.5708}}}              # faster, other shape
+num_worlds: 8
+seed: 0
+total_steps: 8000000
+torch_threads: 1
+normalize_reward: true
+lr_schedule: linear
+algo_kwargs:
+  n_steps: 64
+  batch_size: 2048
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  target_kl: 0.03
+  gamma: 0.97
+  gae_lambda: 0.95
+  use_sde: true
+  sde_sample_freq: 8
+  policy_kwargs: {log_std_init: -2.0, net_arch: [128, 128]}
+eval: {every_steps: 1000000, seeds: [1000]}   # validation seed; the table uses seeds 100-104
+checkpoint_every: 2000000
+wall_budget_s: 1380
