@@ -42,9 +42,7 @@ if str(ROOT) not in sys.path:
 from formation_env.config import load_scenario  # noqa: E402
 from formation_env.errors import ConfigError  # noqa: E402
 from formation_env.formation import agent_names  # noqa: E402
-from formation_env.observations import build_observations  # noqa: E402
 from formation_env.wrappers import (  # noqa: E402
-    _build_policy,
     episode_success,
     resolve_learning_agents,
     scripted_policy_names,
@@ -91,46 +89,19 @@ def run_model_episode(
     Returns the episode summary (``mde`` [m], ``max`` [m], ``collisions``, ...) with per-agent
     ``returns``, ``seed`` and ``scenario``.
     """
-    from formation_env.pettingzoo_env import FormationParallelEnv
+    from formation_env.episode import ModelPolicy, run_episode
+    from formation_env.formation import agent_names
 
     cfg = load_scenario(scenario, **overrides)
-    env = FormationParallelEnv(cfg)
-    agents = list(env.possible_agents)
+    agents = list(agent_names(cfg.n_robots))
     learners = [] if not learning_agents else resolve_learning_agents(agents, learning_agents)
     scripted = [a for a in agents if a not in learners]
-    specs = scripted_policy_names(cfg, agents, scripted, policies, leader_policy)
-    params = dict(policy_params or {})
-    controllers = {a: _build_policy(s, a, params) for a, s in specs.items()}
-    obs, infos = env.reset(seed=seed)
-    seeds = np.random.default_rng([seed, 1]).integers(2**63, size=len(agents))  # as run_episode
-    for k, a in enumerate(agents):
-        if a in controllers:
-            controllers[a].reset(infos[a]["packet"], np.random.default_rng(int(seeds[k])))
-    while env.agents:
-        actions = {a: controllers[a].act(infos[a]["packet"]) for a in scripted}
-        if learners:
-            batch = np.stack([obs[a] for a in learners])
-            act, _ = model.predict(batch, deterministic=deterministic)
-            actions.update({a: np.asarray(act[k], dtype=np.float32) for k, a in enumerate(learners)})
-        obs, _, _, _, infos = env.step(actions)
-        if env.agents:
-            changed = False
-            for a in scripted:
-                change = controllers[a].formation_request()
-                if change is not None:
-                    env.set_formation(change)
-                    changed = True
-            if changed:
-                infos = {a: {**infos[a], "packet": p} for a, p in env.packets().items()}
-                full = build_observations(env.params, env.world, env.layout)[0]
-                obs = {a: full[i] for i, a in enumerate(agents)}
-    summary = dict(infos[agents[0]]["metrics"])
-    summary.pop("return", None)
-    summary.pop("return_metric", None)
-    summary["returns"] = {a: float(infos[a]["metrics"]["return"]) for a in agents}
-    summary["seed"] = seed
-    summary["scenario"] = cfg.name
-    env.close()
+    chosen: dict[str, Any] = dict(scripted_policy_names(cfg, agents, scripted, policies, leader_policy))
+    if learners:
+        chosen.update(dict.fromkeys(learners, ModelPolicy(model, deterministic=deterministic)))
+    result = run_episode(cfg, chosen, seed=seed, policy_params=policy_params)
+    summary = dict(result.metrics)
+    summary.pop("policies", None)
     return summary
 
 
