@@ -39,7 +39,7 @@ import re
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.errors import ConfigError, DependencyNotInstalled
+from formation_env.files import TMP_MARK, atomic_path, atomic_write_text  # noqa: F401 (re-exported)
 
 __all__ = [
     "BenchResult", "Cell", "PolicySpec", "RECORD_VERSION", "RESULT_COLUMNS", "atomic_path", "atomic_write_text",
@@ -66,43 +67,15 @@ RESULT_COLUMNS: tuple[str, ...] = (
 """Columns of ``results.csv`` (scalars of each cell record, in this order)."""
 
 _QUANTILES = np.linspace(0.0, 100.0, 101)
-_TMP_MARK = ".tmp-"
 
 
 # ----------------------------------------------------------------------------------------------
 # atomic files
 # ----------------------------------------------------------------------------------------------
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; on success it is renamed onto ``path``, else removed.
-
-    The temporary name starts with a dot and keeps the suffix (``.name.tmp-<id>.csv``), so format
-    sniffing by suffix still works and :func:`load_bench` never mistakes it for a result.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}{_TMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}{path.suffix}")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return path
-
-
 def _remove_stale_temps(folder: Path) -> None:
     if folder.is_dir():
         for p in folder.iterdir():
-            if p.name.startswith(".") and _TMP_MARK in p.name:
+            if p.name.startswith(".") and TMP_MARK in p.name:
                 with contextlib.suppress(OSError):
                     p.unlink()
 
@@ -116,7 +89,7 @@ def check_output_dir(path: str | Path) -> Path:
     path = Path(path)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".write-probe{_TMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        probe = path / f".write-probe{TMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:

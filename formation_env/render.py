@@ -24,7 +24,6 @@ import contextlib
 import importlib.util
 import math
 import os
-import uuid
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.errors import ConfigError, DependencyNotInstalled
+from formation_env.files import atomic_path
 
 __all__ = [
     "LEADER_COLOR",
@@ -771,23 +771,6 @@ _ANIMATION_SUFFIXES = (".gif", ".mp4")
 _PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
-@contextlib.contextmanager
-def _atomic_target(path: Path) -> Any:
-    """Yield a fresh temporary path beside ``path``; rename it onto ``path`` on success, delete it on failure.
-
-    The temporary file is not pre-created, so the writer creates it with the usual permissions.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-
-
 def write_animation(frames: Sequence[np.ndarray], path: str | Path, fps: float = 10.0) -> Path:
     """Write frames to an animation file.
 
@@ -837,7 +820,7 @@ def write_animation(frames: Sequence[np.ndarray], path: str | Path, fps: float =
             "install it with `pip install imageio-ffmpeg` (or write a .gif instead)"
         )
 
-    with _atomic_target(path) as tmp:
+    with atomic_path(path) as tmp:
         if suffix == ".gif":
             import imageio.v3 as iio
 
@@ -1049,7 +1032,7 @@ def plot_trajectories(
             ax.set_title(title)
         ax.legend(loc="best", fontsize=8, framealpha=0.8)
         fig.tight_layout()
-        with _atomic_target(path) as tmp:
+        with atomic_path(path) as tmp:
             fig.savefig(tmp, format=suffix[1:])
     finally:
         fig.clear()
