@@ -156,34 +156,45 @@ def make_formation_parallel() -> Any:
     return formation_env.parallel_env(SCENARIO, max_cycles=MAX_CYCLES, collision="count")
 
 
+def time_parallel_env(env: Any, res: CaseResult, budget: Budget) -> None:
+    """Time a PettingZoo Parallel env in a user loop (``env.step({agent: action})``, reset when done).
+
+    Random actions are drawn once from the agents' Box space (pool of ACTION_POOL) outside the timed
+    region; the same routine times formation_env and MPE2 so both are measured identically.
+    """
+    env.reset(seed=0)
+    agents = list(env.possible_agents)
+    res.n_agents = len(agents)
+    space = env.action_space(agents[0])
+    low = np.asarray(space.low, dtype=np.float32)
+    high = np.asarray(space.high, dtype=np.float32)
+    rng = np.random.default_rng(0)
+    raw = rng.uniform(low, high, size=(ACTION_POOL, len(agents), *space.shape)).astype(np.float32)
+    pool = [{a: raw[k, i].copy() for i, a in enumerate(agents)} for k in range(ACTION_POOL)]
+    counter = {"i": 0, "resets": 0}
+
+    def run(n: int) -> None:
+        i, resets = counter["i"], 0
+        for _ in range(n):
+            if not env.agents:
+                env.reset()
+                resets += 1
+            env.step(pool[i % ACTION_POOL])
+            i += 1
+        counter["i"] = i
+        counter["resets"] += resets
+
+    steps, times, cpu = time_loop(run, budget)
+    fill(res, steps, times, cpu, 1)
+    res.resets = counter["resets"]
+    env.close()
+
+
 def bench_formation_parallel(budget: Budget) -> CaseResult:
     """formation_env PettingZoo Parallel API, B = 1: ``env.step({agent: action})`` in a user loop."""
     res = CaseResult("formation_env PZ parallel", "formation_env", "pettingzoo-parallel", 1, N_AGENTS)
     try:
-        env = make_formation_parallel()
-        env.reset(seed=0)
-        agents = list(env.possible_agents)
-        res.n_agents = len(agents)
-        rng = np.random.default_rng(0)
-        raw = rng.uniform(-1.0, 1.0, size=(ACTION_POOL, len(agents), 2)).astype(np.float32)
-        pool = [{a: raw[k, i].copy() for i, a in enumerate(agents)} for k in range(ACTION_POOL)]
-        counter = {"i": 0, "resets": 0}
-
-        def run(n: int) -> None:
-            i, resets = counter["i"], 0
-            for _ in range(n):
-                if not env.agents:
-                    env.reset()
-                    resets += 1
-                env.step(pool[i % ACTION_POOL])
-                i += 1
-            counter["i"] = i
-            counter["resets"] += resets
-
-        steps, times, cpu = time_loop(run, budget)
-        fill(res, steps, times, cpu, 1)
-        res.resets = counter["resets"]
-        env.close()
+        time_parallel_env(make_formation_parallel(), res, budget)
     except Exception as exc:  # noqa: BLE001 - report the failure in the table, keep going
         res.status = error_text(exc)
         traceback.print_exc(file=sys.stderr)
@@ -223,6 +234,8 @@ def bench_formation_batched(batch: int, budget: Budget) -> CaseResult:
     return res
 
 
+
+
 # --------------------------------------------------------------------------------------------- MPE2
 
 
@@ -236,33 +249,9 @@ def bench_mpe2(budget: Budget) -> CaseResult:
         from mpe2 import simple_spread_v3
 
         env = simple_spread_v3.parallel_env(N=N_AGENTS, max_cycles=MAX_CYCLES, continuous_actions=True)
-        env.reset(seed=0)
-        agents = list(env.possible_agents)
-        res.n_agents = len(agents)
-        space = env.action_space(agents[0])
-        low = np.asarray(space.low, dtype=np.float32)
-        high = np.asarray(space.high, dtype=np.float32)
-        rng = np.random.default_rng(0)
-        raw = rng.uniform(low, high, size=(ACTION_POOL, len(agents), *space.shape)).astype(np.float32)
-        pool = [{a: raw[k, i].copy() for i, a in enumerate(agents)} for k in range(ACTION_POOL)]
-        counter = {"i": 0, "resets": 0}
-
-        def run(n: int) -> None:
-            i, resets = counter["i"], 0
-            for _ in range(n):
-                if not env.agents:
-                    env.reset()
-                    resets += 1
-                env.step(pool[i % ACTION_POOL])
-                i += 1
-            counter["i"] = i
-            counter["resets"] += resets
-
-        steps, times, cpu = time_loop(run, budget)
-        fill(res, steps, times, cpu, 1)
-        res.resets = counter["resets"]
-        res.note = f"actions U{tuple(float(x) for x in (low[0], high[0]))}^{space.shape[0]} (its Box space)"
-        env.close()
+        space = env.action_space(env.possible_agents[0])
+        time_parallel_env(env, res, budget)
+        res.note = f"actions U{(float(space.low[0]), float(space.high[0]))}^{space.shape[0]} (its Box space)"
     except Exception as exc:  # noqa: BLE001
         res.status = error_text(exc)
         traceback.print_exc(file=sys.stderr)

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from formation_env.config import load_scenario
+from formation_env.config import ScenarioConfig, load_scenario
 from formation_env.errors import ConfigError
 from formation_env.policies import Policy, make
 from formation_env.types import FormationChange, SensorPacket
+
+PolicySpec = Any  # a registered policy name, a Policy, or a ModelPolicy
 
 
 @dataclass
@@ -118,10 +120,42 @@ class ModelPolicy:
         return None
 
 
-def _resolve(spec: Any, agent: str, params: Mapping[str, Any]) -> Policy:
+def scripted_policy_names(
+    cfg: ScenarioConfig,
+    agents: Sequence[str],
+    scripted: Sequence[str],
+    policies: PolicySpec | Mapping[str, PolicySpec] | None,
+    leader_policy: PolicySpec | None,
+) -> dict[str, PolicySpec]:
+    """The policy of every scripted agent.
+
+    ``policies`` is one name/Policy for every scripted follower or a mapping agent -> name/Policy
+    (it may name ``leader_0``); ``leader_policy`` overrides the leader's. Defaults come from the
+    scenario's ``task.leader_policy`` / ``task.follower_policy``.
+    """
+    chosen: dict[str, PolicySpec] = {}
+    if isinstance(policies, Mapping):
+        unknown = sorted(set(policies) - set(agents))
+        if unknown:
+            raise ConfigError(f"policies name unknown agent(s) {unknown}; agents: {list(agents)}")
+        chosen.update(policies)
+        follower_default: PolicySpec = cfg.task.follower_policy
+    else:
+        follower_default = policies if policies is not None else cfg.task.follower_policy
+    out: dict[str, PolicySpec] = {}
+    for a in scripted:
+        if a == agents[0]:
+            spec = leader_policy if leader_policy is not None else chosen.get(a, cfg.task.leader_policy)
+        else:
+            spec = chosen.get(a, follower_default)
+        out[a] = spec
+    return out
+
+
+def build_policy(spec: PolicySpec, agent: str, policy_params: Mapping[str, Mapping[str, Any]]) -> Policy:
+    """Build ``agent``'s policy: a registered name (kwargs by agent id, else by name) or an instance."""
     if isinstance(spec, str):
-        kwargs = dict(params.get(agent, params.get(spec, {})))
-        return make(spec, **kwargs)
+        return make(spec, **dict(policy_params.get(agent, policy_params.get(spec, {}))))
     if isinstance(spec, (Policy, ModelPolicy)):
         return spec
     raise ConfigError(f"policy for {agent} must be a registered name or a Policy, got {type(spec).__name__}")
@@ -161,21 +195,8 @@ def run_episode(
     env = FormationParallelEnv(cfg, render_mode="rgb_array" if record_frames else None)
     params = dict(policy_params or {})
     agents = env.possible_agents
-    chosen: dict[str, Any] = {}
-    if isinstance(policies, Mapping):
-        unknown = sorted(set(policies) - set(agents))
-        if unknown:
-            raise ConfigError(f"policies name unknown agent(s) {unknown}; agents: {agents}")
-        chosen.update(policies)
-    follower_default = (
-        policies if policies is not None and not isinstance(policies, Mapping) else cfg.task.follower_policy
-    )
-    for a in agents[1:]:
-        chosen.setdefault(a, follower_default)
-    chosen.setdefault(agents[0], leader_policy if leader_policy is not None else cfg.task.leader_policy)
-    if leader_policy is not None:
-        chosen[agents[0]] = leader_policy
-    controllers = {a: _resolve(chosen[a], a, params) for a in agents}
+    chosen = scripted_policy_names(cfg, agents, agents, policies, leader_policy)
+    controllers = {a: build_policy(chosen[a], a, params) for a in agents}
 
     obs, infos = env.reset(seed=seed)
     policy_rng = np.random.default_rng([seed, 1])

@@ -46,10 +46,11 @@ import numpy as np
 from gymnasium import spaces
 
 from formation_env.config import ScenarioConfig, load_scenario
+from formation_env.episode import build_policy, scripted_policy_names
 from formation_env.errors import ConfigError, ResetNeededError, UnknownAgentError
 from formation_env.kinematics import wrap_angle
 from formation_env.observations import build_observations, build_packets
-from formation_env.policies import Policy, make
+from formation_env.policies import Policy
 from formation_env.types import FormationChange
 from formation_env.world import WorldParams, WorldState, apply_formation_change, reference_states
 
@@ -94,46 +95,6 @@ def resolve_learning_agents(agents: Sequence[str], learning_agents: str | Sequen
             f"got {learning_agents!r}"
         )
     return [a for a in agents if a in chosen]  # robot order
-
-
-def scripted_policy_names(
-    cfg: ScenarioConfig,
-    agents: Sequence[str],
-    scripted: Sequence[str],
-    policies: PolicySpec | Mapping[str, PolicySpec] | None,
-    leader_policy: PolicySpec | None,
-) -> dict[str, PolicySpec]:
-    """The policy of every scripted agent.
-
-    ``policies`` is one name/Policy for every scripted follower or a mapping agent -> name/Policy
-    (it may name ``leader_0``); ``leader_policy`` overrides the leader's. Defaults come from the
-    scenario's ``task.leader_policy`` / ``task.follower_policy``.
-    """
-    chosen: dict[str, PolicySpec] = {}
-    if isinstance(policies, Mapping):
-        unknown = sorted(set(policies) - set(agents))
-        if unknown:
-            raise ConfigError(f"policies name unknown agent(s) {unknown}; agents: {list(agents)}")
-        chosen.update(policies)
-        follower_default: PolicySpec = cfg.task.follower_policy
-    else:
-        follower_default = policies if policies is not None else cfg.task.follower_policy
-    out: dict[str, PolicySpec] = {}
-    for a in scripted:
-        if a == agents[0]:
-            spec = leader_policy if leader_policy is not None else chosen.get(a, cfg.task.leader_policy)
-        else:
-            spec = chosen.get(a, follower_default)
-        out[a] = spec
-    return out
-
-
-def _build_policy(spec: PolicySpec, agent: str, policy_params: Mapping[str, Mapping[str, Any]]) -> Policy:
-    if isinstance(spec, str):
-        return make(spec, **dict(policy_params.get(agent, policy_params.get(spec, {}))))
-    if isinstance(spec, Policy):
-        return spec
-    raise ConfigError(f"policy for {agent} must be a registered name or a Policy, got {type(spec).__name__}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -255,7 +216,7 @@ class ScriptedAgents:
             if name == "idle":
                 self.rules[a] = _idle_rule(None)
                 continue
-            probe = _build_policy(name, a, self.policy_params)  # validates name and parameters
+            probe = build_policy(name, a, self.policy_params)  # validates name and parameters
             if mode != "per_world" and name in VECTORISED_RULES:
                 self.rules[a] = VECTORISED_RULES[name](probe)
             elif mode == "vectorised":
@@ -265,7 +226,7 @@ class ScriptedAgents:
                 )
             else:
                 self.per_world[a] = [probe] + [
-                    _build_policy(name, a, self.policy_params) for _ in range(num_worlds - 1)
+                    build_policy(name, a, self.policy_params) for _ in range(num_worlds - 1)
                 ]
 
     @property
@@ -381,7 +342,7 @@ class FollowerEnv(gymnasium.Env):
         self.scripted = [a for a in self.agents if a != agent]
         params = dict(policy_params or {})
         specs = scripted_policy_names(cfg, self.agents, self.scripted, policies, leader_policy)
-        self.controllers: dict[str, Policy] = {a: _build_policy(s, a, params) for a, s in specs.items()}
+        self.controllers: dict[str, Policy] = {a: build_policy(s, a, params) for a, s in specs.items()}
         self._policy_rng: np.random.Generator | None = None
         self._infos: dict[str, dict] | None = None
 
