@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-_SMALL_OMEGA = 1e-9
+from formation_env.kernels import motion
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
@@ -29,22 +29,19 @@ def integrate_arc(pose: np.ndarray, v: np.ndarray, omega: np.ndarray, dt: float)
         dt: duration [s].
 
     Returns:
-        (..., 3) new poses, heading wrapped to [-pi, pi).
+        (..., 3) new poses, heading wrapped to [-pi, pi). The chord factor sin(h)/h, h = omega dt / 2,
+        uses its Taylor series 1 - h^2/6 when |omega dt| < 1e-9.
     """
-    theta = pose[..., 2]
-    dtheta = omega * dt
-    small = np.abs(dtheta) < _SMALL_OMEGA
-    safe_dtheta = np.where(small, 1.0, dtheta)
-    # chord factor sin(dtheta/2)/(dtheta/2) -> 1 for straight motion; exact for arcs
-    half = 0.5 * dtheta
-    chord = np.where(small, 1.0 - half * half / 6.0, np.sin(half) / (0.5 * safe_dtheta))
-    distance = v * dt * chord
-    mid = theta + half
-    out = np.empty(np.broadcast_shapes(pose.shape, np.shape(v) + (3,)), dtype=np.float64)
-    out[..., 0] = pose[..., 0] + distance * np.cos(mid)
-    out[..., 1] = pose[..., 1] + distance * np.sin(mid)
-    out[..., 2] = wrap_angle(theta + dtheta)
-    return out
+    pose = np.asarray(pose, dtype=np.float64)
+    shape = np.broadcast_shapes(pose.shape[:-1], np.shape(v), np.shape(omega))
+    flat_pose = np.ascontiguousarray(np.broadcast_to(pose, shape + (3,))).reshape(-1, 3)
+    out = np.empty_like(flat_pose)
+    motion.integrate_arcs(flat_pose, _flat(v, shape), _flat(omega, shape), float(dt), out)
+    return out.reshape(shape + (3,))
+
+
+def _flat(a: np.ndarray | float, shape: tuple[int, ...]) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), shape)).reshape(-1)
 
 
 def limit_command(
@@ -67,15 +64,19 @@ def limit_command(
         dt: control period [s].
 
     Returns:
-        (..., 2) executed command.
+        (..., 2) executed command: the speed limits first, then |v - v_prev| <= accel_max dt and
+        |omega - omega_prev| <= alpha_max dt.
     """
-    v = np.clip(command[..., 0], -v_max, v_max)
-    w = np.clip(command[..., 1], -omega_max, omega_max)
-    dv = accel_max * dt
-    dw = alpha_max * dt
-    v = np.clip(v, previous[..., 0] - dv, previous[..., 0] + dv)
-    w = np.clip(w, previous[..., 1] - dw, previous[..., 1] + dw)
-    return np.stack([v, w], axis=-1)
+    command = np.asarray(command, dtype=np.float64)
+    previous = np.asarray(previous, dtype=np.float64)
+    shape = np.broadcast_shapes(command.shape[:-1], previous.shape[:-1], np.shape(v_max), np.shape(omega_max),
+                                np.shape(accel_max), np.shape(alpha_max))
+    limits = np.stack([_flat(x, shape) for x in (v_max, omega_max, accel_max, alpha_max)], -1)
+    out = np.empty((limits.shape[0], 2))
+    motion.limit_commands(np.ascontiguousarray(np.broadcast_to(command, shape + (2,))).reshape(-1, 2),
+                          np.ascontiguousarray(np.broadcast_to(previous, shape + (2,))).reshape(-1, 2),
+                          limits, float(dt), out)
+    return out.reshape(shape + (2,))
 
 
 def wheel_speeds(v: np.ndarray, omega: np.ndarray, wheel_radius: np.ndarray, track: np.ndarray) -> np.ndarray:

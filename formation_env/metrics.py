@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from formation_env.kernels import bookkeeping
 from formation_env.world import WorldParams, WorldState
 
 
@@ -50,12 +51,12 @@ def mde_matrices(params: WorldParams, state: WorldState) -> dict[str, np.ndarray
 
 def step_metrics(params: WorldParams, state: WorldState) -> dict[str, np.ndarray]:
     """Current values for ``infos`` (each (B,)): worst |Delta l| now, running MDE/MAX, collisions, clearance."""
-    iu, ju = pair_indices(params.n_robots)
-    elapsed = np.maximum(state.step, 1) * params.dt
+    running = np.empty((3, state.batch))
+    bookkeeping.running_metrics(state.step, state.pair_error, state.sq_error_sum, state.max_error, params.dt, running)
     return {
-        "max_abs_pair_error": np.abs(state.pair_error[:, iu, ju]).max(-1),
-        "mde": np.sqrt(state.sq_error_sum[:, iu, ju] / elapsed[:, None]).mean(-1),
-        "max": state.max_error[:, iu, ju].max(-1),
+        "max_abs_pair_error": running[0],
+        "mde": running[1],
+        "max": running[2],
         "collisions": state.robot_collision_events + state.obstacle_collision_events,
         "min_clearance": state.min_clearance,
     }

@@ -7,12 +7,13 @@ agent (robots with fewer transducers are zero-padded and masked). See :func:`obs
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from formation_env.formation import polar_from_offset
-from formation_env.kinematics import wrap_angle
+from formation_env.kernels import observations as kernel
 from formation_env.robots import MAX_SONARS
 from formation_env.types import LeaderBroadcast, SensorPacket, TrajectoryState
 from formation_env.world import WorldParams, WorldState, reference_states
@@ -43,6 +44,18 @@ class ObservationLayout:
     @property
     def size(self) -> int:
         return int(self.low.shape[0])
+
+    @cached_property
+    def kernel_frame(self) -> np.ndarray:
+        """(5,) position scale L [m], arena centre (x, y) [m], arena half size (x, y) [m]."""
+        return np.array([self.position_scale, *self.arena_center, *self.arena_half], dtype=np.float64)
+
+    @cached_property
+    def kernel_starts(self) -> np.ndarray:
+        """(6,) first index of sonar_ranges, velocity, reference, pose, goal, leader (-1: absent)."""
+        sl = self.slices
+        return np.array([sl[k].start if k in sl else -1
+                         for k in ("sonar_ranges", "velocity", "reference", "pose", "goal", "leader")], dtype=np.int64)
 
 
 def observation_layout(params: WorldParams) -> ObservationLayout:
@@ -95,55 +108,16 @@ def observation_layout(params: WorldParams) -> ObservationLayout:
     )
 
 
-def _rotate_into(frame_pose: np.ndarray, vec: np.ndarray) -> np.ndarray:
-    """World vectors (..., 2) into the body frames of poses (..., 3)."""
-    c, s = np.cos(frame_pose[..., 2]), np.sin(frame_pose[..., 2])
-    return np.stack([c * vec[..., 0] + s * vec[..., 1], -s * vec[..., 0] + c * vec[..., 1]], -1)
-
-
 def build_observations(params: WorldParams, state: WorldState, layout: ObservationLayout) -> np.ndarray:
     """(B, N, D) float32 observations of every robot of every world (inside the layout's bounds)."""
     batch, n = state.leader.shape
-    out = np.zeros((batch, n, layout.size), dtype=np.float64)
-    sl = layout.slices
-    out[..., sl["sonar_ranges"]] = state.sonar_ranges * layout.sonar_scale
-    out[..., sl["sonar_valid"]] = params.sonar.valid
-    out[..., sl["sonar_fired"]] = state.sonar_fired
-    vel = state.estimator.velocity_estimate
-    out[..., sl["velocity"]] = vel * layout.velocity_scale
-    out[:, 0, sl["is_leader"]] = 1.0
-    L = layout.position_scale
-    dist, bearing = polar_from_offset(state.offset)
-    ref = np.concatenate(
-        [state.offset / L, (dist / L)[..., None], np.cos(bearing)[..., None], np.sin(bearing)[..., None]], -1
-    )
-    ref[:, 0] = 0.0
-    out[..., sl["reference"]] = ref
-    est = state.estimator.estimate
-    if "pose" in sl:
-        p = sl["pose"].start
-        out[..., p:p + 2] = (est[..., :2] - layout.arena_center) / layout.arena_half
-        out[..., p + 2] = np.cos(est[..., 2])
-        out[..., p + 3] = np.sin(est[..., 2])
-    if "goal" in sl:
-        has_goal = np.all(np.isfinite(state.goal), -1)
-        g = np.where(has_goal[:, None], state.goal, 0.0)
-        rel = _rotate_into(est, g[:, None, :] - est[..., :2]) / L
-        out[..., sl["goal"]] = np.concatenate(
-            [np.where(has_goal[:, None, None], rel, 0.0), np.broadcast_to(has_goal[:, None, None], (batch, n, 1))], -1
-        )
-    if "leader" in sl:
-        rows = np.arange(batch)[:, None]
-        lead = np.where(state.leader < 0, 0, state.leader)
-        lest = est[rows, lead]
-        rel = _rotate_into(est, lest[..., :2] - est[..., :2]) / L
-        dth = wrap_angle(lest[..., 2] - est[..., 2])
-        lvel = vel[rows, lead] * layout.velocity_scale[lead]
-        flag = (state.leader >= 0).astype(np.float64)
-        block = np.concatenate([rel, np.cos(dth)[..., None], np.sin(dth)[..., None], lvel, flag[..., None]], -1)
-        out[..., sl["leader"]] = block * flag[..., None]
-    np.clip(out, layout.low, layout.high, out=out)
-    return out.astype(np.float32)
+    out = np.empty((batch, n, layout.size), dtype=np.float32)
+    est = state.estimator
+    kernel.fill_observations(state.sonar_ranges, state.sonar_fired, est.velocity_estimate, est.estimate,
+                             state.offset, state.leader, state.goal, layout.sonar_scale, params.sonar.valid,
+                             layout.velocity_scale, layout.kernel_frame, layout.kernel_starts, layout.low,
+                             layout.high, out)
+    return out
 
 
 def _trajectory_state(ref: dict[str, np.ndarray], k: int) -> TrajectoryState:
@@ -154,54 +128,71 @@ def _trajectory_state(ref: dict[str, np.ndarray], k: int) -> TrajectoryState:
     )
 
 
+def _packet_constants(params: WorldParams) -> tuple[dict[str, object], ...]:
+    """Per robot, the packet fields that never change during an episode (cached on ``params``)."""
+    cached = params.__dict__.get("_packet_constants")
+    if cached is None:
+        sp = params.sonar
+        cached = tuple(
+            {
+                "agent": agent, "dt": params.dt, "model": model.name, "sonar_angles": model.sonar_angles,
+                "sonar_positions": model.sonar_positions, "range_min": float(sp.range_min[i]),
+                "range_max": float(sp.range_max[i]), "cone_width": float(sp.cone_width),
+                "v_max": float(params.v_max[i]), "omega_max": float(params.omega_max[i]),
+                "goal_tolerance": float(params.config.task.goal_tolerance),
+            }
+            for i, (agent, model) in enumerate(zip(params.agents, params.models))
+        )
+        params.__dict__["_packet_constants"] = cached  # frozen dataclass: cache like functools.cached_property
+    return cached
+
+
 def build_packets(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, SensorPacket]:
-    """The sensor packet of every robot of one world (no ground truth inside)."""
+    """The sensor packet of every robot of one world (no ground truth inside).
+
+    The packets' arrays are copies: changing them does not change the world state.
+    """
     b = world
     time = float(state.step[b] * params.dt)
     ref = reference_states(params, np.array([time]))
     own_reference = _trajectory_state(ref, 0) if ref is not None else None
-    est = state.estimator.estimate[b]
-    vel = state.estimator.velocity_estimate[b]
-    cmd = state.command[b]
-    goal = state.goal[b] if np.all(np.isfinite(state.goal[b])) else None
-    dist, bearing = polar_from_offset(state.offset[b])
-    sp = params.sonar
+    est = state.estimator.estimate[b].copy()
+    vel = state.estimator.velocity_estimate[b].copy()
+    cmd = state.command[b].copy()
+    ranges = state.sonar_ranges[b].copy()
+    fired = state.sonar_fired[b].copy()
+    offset = state.offset[b].copy()
+    leaders = state.leader[b].tolist()
+    codes = state.shape_code[b].tolist()
+    goal = state.goal[b]
+    has_goal = bool(np.isfinite(goal).all())
     communicate = params.config.communication
+    agents = params.agents
     packets = {}
-    for i, agent in enumerate(params.agents):
-        model = params.models[i]
-        s = model.n_sonars
-        lead = int(state.leader[b, i])
+    for i, const in enumerate(_packet_constants(params)):
+        s = params.models[i].n_sonars
+        lead = leaders[i]
         broadcast = None
         if communicate and lead >= 0:
             broadcast = LeaderBroadcast(
-                agent=params.agents[lead], pose=est[lead].copy(), velocity=vel[lead].copy(),
+                agent=agents[lead], pose=est[lead].copy(), velocity=vel[lead].copy(),
                 command=cmd[lead].copy(), reference=own_reference if lead == 0 else None,
             )
-        packets[agent] = SensorPacket(
-            agent=agent,
+        ox, oy = offset[i].tolist()
+        packets[const["agent"]] = SensorPacket.trusted(
+            const,
             time=time,
-            dt=params.dt,
-            model=model.name,
-            sonar_ranges=state.sonar_ranges[b, i, :s].copy(),
-            sonar_fired=state.sonar_fired[b, i, :s].copy(),
-            sonar_angles=model.sonar_angles,
-            sonar_positions=model.sonar_positions,
-            range_min=float(sp.range_min[i]),
-            range_max=float(sp.range_max[i]),
-            cone_width=float(sp.cone_width),
-            pose_estimate=est[i].copy(),
-            velocity_estimate=vel[i].copy(),
-            last_command=cmd[i].copy(),
-            v_max=float(params.v_max[i]),
-            omega_max=float(params.omega_max[i]),
-            leader=params.agents[lead] if lead >= 0 else None,
-            reference_offset=state.offset[b, i].copy(),
-            reference_distance=float(dist[i]),
-            reference_bearing=float(bearing[i]) if lead >= 0 else 0.0,
-            shape_code=int(state.shape_code[b, i]),
-            goal=None if goal is None else goal.copy(),
-            goal_tolerance=float(params.config.task.goal_tolerance),
+            sonar_ranges=ranges[i, :s],
+            sonar_fired=fired[i, :s],
+            pose_estimate=est[i],
+            velocity_estimate=vel[i],
+            last_command=cmd[i],
+            leader=agents[lead] if lead >= 0 else None,
+            reference_offset=offset[i],
+            reference_distance=math.hypot(ox, oy),
+            reference_bearing=math.atan2(-oy, -ox) if lead >= 0 else 0.0,
+            shape_code=codes[i],
+            goal=goal.copy() if has_goal else None,
             reference=own_reference if i == 0 else None,
             leader_broadcast=broadcast,
         )

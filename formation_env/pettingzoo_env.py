@@ -13,10 +13,10 @@ from pettingzoo import ParallelEnv
 
 from formation_env import geometry, metrics, rewards
 from formation_env.config import ScenarioConfig, load_scenario
-from formation_env.errors import InvalidActionError, ResetNeededError, UnknownAgentError
+from formation_env.errors import ResetNeededError, UnknownAgentError
 from formation_env.observations import build_observations, build_packets, observation_layout
 from formation_env.types import FormationChange, SensorPacket
-from formation_env.validation import validate_action, validate_seed
+from formation_env.validation import fill_actions, validate_seed
 from formation_env.world import (
     WorldParams,
     WorldState,
@@ -133,7 +133,7 @@ class FormationParallelEnv(ParallelEnv):
         self._trails.clear()
         self._trails.append(self._world.pose[0, :, :2].copy())
         obs = self._observations()
-        infos = self._infos(None, None)
+        infos = self._infos(None)
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -144,23 +144,17 @@ class FormationParallelEnv(ParallelEnv):
         if not isinstance(actions, Mapping):
             raise TypeError(f"actions must be a dict[str, array-like], got {type(actions).__name__}")
         batch_actions = np.zeros((1, self.params.n_robots, 2))
-        for agent, action in actions.items():
-            if agent not in self._index or agent not in self.agents:
-                raise UnknownAgentError(f"unknown agent {agent!r}; live agents: {self.agents}")
-            batch_actions[0, self._index[agent]] = validate_action(agent, action)
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise InvalidActionError(f"actions are missing for live agent(s) {missing}")
+        fill_actions(actions, self._index, self.agents, batch_actions[0])
         prev = self._world
-        self._world = step_world(self.params, prev, batch_actions, self._rng)
-        reward, terms = rewards.compute_rewards(self.params, prev, self._world)
+        self._world = world = step_world(self.params, prev, batch_actions, self._rng)
+        terms, reward = rewards.compute_reward_array(self.params, prev, world)
         self._rewards_sum += reward[0]
-        self._trails.append(self._world.pose[0, :, :2].copy())
-        term = bool(self._world.terminated[0])
-        trunc = bool(self._world.truncated[0])
+        self._trails.append(world.pose[0, :, :2].copy())
+        term = bool(world.terminated[0])
+        trunc = bool(world.truncated[0])
         obs = self._observations()
-        infos = self._infos(reward, terms)
-        rew = {a: float(reward[0, i]) for i, a in enumerate(self.possible_agents)}
+        infos = self._infos(terms)
+        rew = dict(zip(self.possible_agents, reward[0].tolist()))
         terminations = dict.fromkeys(self.possible_agents, term)
         truncations = dict.fromkeys(self.possible_agents, trunc)
         if term or trunc:
@@ -242,19 +236,19 @@ class FormationParallelEnv(ParallelEnv):
         obs = build_observations(self.params, self._world, self.layout)[0]
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
 
-    def _infos(self, reward: np.ndarray | None, terms: dict | None) -> dict[str, dict]:
+    def _infos(self, terms: np.ndarray | None) -> dict[str, dict]:
+        """Per agent: ``packet``, ``privileged`` (true pose), ``step_metrics`` and, after a step,
+        ``reward_terms`` (terms: the (7, 1, N) array of :func:`rewards.compute_reward_array`)."""
         w = self._world
         packets = build_packets(self.params, w, 0)
         current = {k: float(v[0]) for k, v in metrics.step_metrics(self.params, w).items()}
+        true_pose = w.pose[0].copy()
+        per_agent = terms[:, 0, :].T.tolist() if terms is not None else None
         infos = {}
         for i, a in enumerate(self.possible_agents):
-            info = {
-                "packet": packets[a],
-                "privileged": {"true_pose": w.pose[0, i].copy()},
-                "step_metrics": current,
-            }
-            if terms is not None:
-                info["reward_terms"] = {k: float(v[0, i]) for k, v in terms.items()}
+            info = {"packet": packets[a], "privileged": {"true_pose": true_pose[i]}, "step_metrics": current}
+            if per_agent is not None:
+                info["reward_terms"] = dict(zip(rewards.TERM_NAMES, per_agent[i]))
             infos[a] = info
         return infos
 

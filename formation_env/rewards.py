@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from formation_env.kernels import rewards as kernel
 from formation_env.world import WorldParams, WorldState
 
 TERM_NAMES = ("mde", "max", "collision", "shaping", "goal", "tracking", "formation")
@@ -32,45 +33,30 @@ TERM_NAMES = ("mde", "max", "collision", "shaping", "goal", "tracking", "formati
 
 def responsibility(params: WorldParams, state: WorldState) -> np.ndarray:
     """(B, N, N) weights W_ij of the pairs each robot is responsible for (rows sum to 1 or 0)."""
-    batch, n = state.leader.shape
-    if params.config.reward.pairs == "all":
-        w = np.broadcast_to(1.0 - np.eye(n), (batch, n, n)).copy()
-        w[:, 0, :] = 0.0
-    else:
-        w = np.zeros((batch, n, n))
-        b, i = np.nonzero(state.leader >= 0)
-        w[b, i, state.leader[b, i]] = 1.0
-    total = w.sum(-1, keepdims=True)
-    return np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+    out = np.empty(state.nominal.shape)
+    kernel.responsibility(state.leader, params.config.reward.pairs == "all", out)
+    return out
 
 
 def compute_rewards(params: WorldParams, prev: WorldState, new: WorldState) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Rewards (B, N) of the step prev -> new and the named terms (each (B, N)) that sum to them."""
-    cfg = params.config.reward
-    dt, horizon = params.dt, params.horizon
-    w = responsibility(params, prev)
-    err = new.pair_error
-    terms = dict.fromkeys(TERM_NAMES)
-    terms["mde"] = -cfg.w_mde * np.einsum("bij,bij->bi", w, err * err) * dt / horizon
-    terms["max"] = -cfg.w_max * np.einsum("bij,bij->bi", w, new.max_error - prev.max_error)
-    terms["collision"] = -cfg.collision_penalty * new.new_collisions.astype(np.float64)
-    terms["shaping"] = -cfg.w_shaping * np.einsum("bij,bij->bi", w, np.abs(err)) * dt
-    batch, n = new.leader.shape
-    goal = np.zeros((batch, n))
-    if np.all(np.isfinite(new.goal)):
-        progress = (prev.goal_distance - new.goal_distance) / np.maximum(new.goal_start_distance, 1e-9)
-        goal[:, 0] = cfg.w_goal * progress
-    terms["goal"] = goal
-    tracking = np.zeros((batch, n))
-    if params.trajectory is not None:
-        tracking[:, 0] = -cfg.w_tracking * new.tracking_sq * dt / horizon
-    terms["tracking"] = tracking
-    formation = np.zeros((batch, n))
-    if n > 1:
-        formation[:, 0] = cfg.w_leader_formation * (terms["mde"][:, 1:] + terms["max"][:, 1:]).mean(-1)
-    terms["formation"] = formation
-    reward = sum(terms.values())
-    return reward, terms
+    """Rewards (B, N) of the step prev -> new and the named terms (each (B, N)) that sum to them.
+
+    The terms are views into one (7, B, N) array, in the order of :data:`TERM_NAMES`.
+    """
+    terms, reward = compute_reward_array(params, prev, new)
+    return reward, dict(zip(TERM_NAMES, terms))
+
+
+def compute_reward_array(params: WorldParams, prev: WorldState, new: WorldState) -> tuple[np.ndarray, np.ndarray]:
+    """The reward terms as one (7, B, N) array (order :data:`TERM_NAMES`) and their sum (B, N)."""
+    shape = new.leader.shape
+    terms = np.empty((len(TERM_NAMES),) + shape)
+    reward = np.empty(shape)
+    kernel.step_rewards(prev.leader, params.config.reward.pairs == "all", new.pair_error, new.max_error,
+                        prev.max_error, new.new_collisions, prev.goal_distance, new.goal_distance,
+                        new.goal_start_distance, new.goal, new.tracking_sq, params.trajectory is not None,
+                        params.reward_weights, params.dt, params.horizon, np.empty(new.nominal.shape), terms, reward)
+    return terms, reward
 
 
 def metric_return(params: WorldParams, state: WorldState) -> np.ndarray:

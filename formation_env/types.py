@@ -12,6 +12,8 @@ no ground truth: privileged, clearly labelled ground truth is given separately i
 from __future__ import annotations
 
 from dataclasses import dataclass
+from dataclasses import fields as fields_of
+from typing import Any
 
 import numpy as np
 
@@ -126,6 +128,22 @@ class SensorPacket:
     goal_tolerance: float
     reference: TrajectoryState | None
     leader_broadcast: LeaderBroadcast | None
+
+    @classmethod
+    def trusted(cls, constants: dict[str, Any], **fields: Any) -> SensorPacket:
+        """Build a packet from already-validated values without the per-field cost of the frozen
+        dataclass ``__init__`` (the env builds one packet per robot per step). ``constants`` and
+        ``fields`` together must give every field; the result equals ``SensorPacket(**both)``."""
+        packet = object.__new__(cls)
+        packet.__dict__.update(constants)
+        packet.__dict__.update(fields)
+        if len(packet.__dict__) != _N_PACKET_FIELDS:
+            missing = sorted(f.name for f in fields_of(cls) if f.name not in packet.__dict__)
+            raise TypeError(f"SensorPacket.trusted: missing or unknown fields {missing or sorted(packet.__dict__)}")
+        return packet
+
+
+_N_PACKET_FIELDS = len(fields_of(SensorPacket))
 
 
 @dataclass(frozen=True)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numbers
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from formation_env.errors import InvalidActionError
+from formation_env.errors import InvalidActionError, UnknownAgentError
 
 
 def validate_seed(seed: Any) -> int | None:
@@ -33,3 +34,27 @@ def validate_action(agent: str, action: Any) -> np.ndarray:
         kind = "NaN" if np.isnan(arr).any() else "inf"
         raise InvalidActionError(f"action for {agent} contains {kind}: {arr}")
     return arr
+
+
+def fill_actions(actions: Mapping[str, Any], index: Mapping[str, int], live: Sequence[str], out: np.ndarray) -> None:
+    """Check a dict of per-agent actions and write them into ``out`` (N, 2) (rows of absent agents untouched).
+
+    Raises :class:`UnknownAgentError` for a name that is not a live agent, and
+    :class:`InvalidActionError` for an action that :func:`validate_action` rejects or for a live
+    agent without an action.
+    """
+    for agent, action in actions.items():
+        row = index.get(agent)
+        if row is None or agent not in live:
+            raise UnknownAgentError(f"unknown agent {agent!r}; live agents: {list(live)}")
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+            out[row] = action  # fast path; finiteness is checked for all rows below
+        else:
+            out[row] = validate_action(agent, action)
+    if len(actions) != len(live):
+        missing = [a for a in live if a not in actions]
+        if missing:
+            raise InvalidActionError(f"actions are missing for live agent(s) {missing}")
+    if not np.isfinite(out).all():
+        for agent, action in actions.items():
+            validate_action(agent, action)

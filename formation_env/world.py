@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -21,7 +22,8 @@ from formation_env import geometry, odometry, sonar
 from formation_env.config import ScenarioConfig
 from formation_env.errors import ConfigError, ScenarioError
 from formation_env.formation import FormationSpec, agent_names, nominal_distances, resolve_formation
-from formation_env.kinematics import integrate_arc, limit_command, wrap_angle
+from formation_env.kernels import bookkeeping, motion
+from formation_env.kinematics import wrap_angle
 from formation_env.robots import MAX_SONARS, ROBOT_MODELS, RobotModel
 from formation_env.trajectories import Trajectory, make_trajectory
 from formation_env.types import FormationChange
@@ -75,6 +77,36 @@ class WorldParams:
     @property
     def n_robots(self) -> int:
         return len(self.agents)
+
+    # -- packed constants of the step kernels (computed once per compiled scenario) ------------
+    @cached_property
+    def motion_limits(self) -> np.ndarray:
+        """(N, 4) v_max [m/s], omega_max [rad/s], accel_max [m/s^2], alpha_max [rad/s^2]."""
+        return np.ascontiguousarray(np.stack([self.v_max, self.omega_max, self.accel_max, self.alpha_max], -1),
+                                    dtype=np.float64)
+
+    @cached_property
+    def body(self) -> np.ndarray:
+        """(N, 3) half_length, half_width, center_offset of the body rectangles [m]."""
+        return np.ascontiguousarray(np.stack([self.half_length, self.half_width, self.center_offset], -1),
+                                    dtype=np.float64)
+
+    @cached_property
+    def end_rules(self) -> np.ndarray:
+        """(4,) terminate on collision (1/0), terminate on goal (1/0), max_cycles, end time [s] (inf: none)."""
+        cfg = self.config
+        end = np.inf
+        if self.trajectory is not None and cfg.task.end_with_trajectory:
+            end = float(self.trajectory.duration)
+        return np.array([float(cfg.collision == "terminate"), float(cfg.task.terminate_on_goal),
+                         float(self.max_cycles), end])
+
+    @cached_property
+    def reward_weights(self) -> np.ndarray:
+        """(7,) w_mde, w_max, collision_penalty, w_shaping, w_goal, w_tracking, w_leader_formation."""
+        r = self.config.reward
+        return np.array([r.w_mde, r.w_max, r.collision_penalty, r.w_shaping, r.w_goal, r.w_tracking,
+                         r.w_leader_formation], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -560,49 +592,37 @@ def step_world(params: WorldParams, state: WorldState, actions: np.ndarray, rng:
         The next state (the input state is not modified).
     """
     dt = params.dt
-    a = np.clip(actions, -1.0, 1.0)
-    request = a * np.stack([params.v_max, params.omega_max], -1)
-    command = limit_command(
-        request, state.command, params.v_max, params.omega_max, params.accel_max, params.alpha_max, dt
-    )
-    pose = integrate_arc(state.pose, command[..., 0], command[..., 1], dt)
+    shape = state.command.shape
+    batch, n = shape[0], shape[1]
+    command = np.empty(shape)
+    pose = np.empty(state.pose.shape)
+    boxes = np.empty((batch, n, 5))
+    motion.advance(np.ascontiguousarray(actions, dtype=np.float64), state.command, state.pose, params.motion_limits,
+                   params.body, dt, command, pose, boxes)
     step = state.step + 1
     estimator = odometry.step_estimator(params.odometry, state.estimator, command, state.command, pose, dt, rng)
-
-    boxes = geometry.body_boxes(pose, params.half_length, params.half_width, params.center_offset)
     clear = geometry.clearances(boxes, state.scene)
-    contact = np.concatenate([clear.robot_collision, clear.obstacle_collision[..., None]], -1)
-    onset = contact & ~state.contact
-    new_collisions = onset.sum(-1)
     reading = sonar.sense(params.sonar, pose, boxes, state.scene, step, dt, rng, state.sonar_ranges)
 
-    pair_error = state.nominal - pairwise_distances(pose)
-    sq_error_sum = state.sq_error_sum + pair_error * pair_error * dt
-    max_error = np.maximum(state.max_error, np.abs(pair_error))
-
-    time = step * dt
-    gdist = state.goal_distance
-    goal_reached, goal_time = state.goal_reached, state.goal_time
-    if np.all(np.isfinite(state.goal)):
-        gdist = np.hypot(pose[:, 0, 0] - state.goal[:, 0], pose[:, 0, 1] - state.goal[:, 1])
-        now = (gdist <= params.config.task.goal_tolerance) & ~goal_reached
-        goal_time = np.where(now, time, goal_time)
-        goal_reached = goal_reached | now
+    pair_error, sq_error_sum, max_error = np.empty((3, batch, n, n))
+    contact = np.empty(state.contact.shape, dtype=bool)
+    collisions, new_collisions = np.empty((2, batch, n), dtype=np.int64)
+    robot_events, obstacle_events = np.empty((2, batch), dtype=np.int64)
+    min_clearance, goal_distance, goal_time = np.empty((3, batch))
+    goal_reached, terminated, truncated = np.empty((3, batch), dtype=bool)
+    bookkeeping.bookkeep(
+        step, pose, state.nominal, state.sq_error_sum, state.max_error, clear.obstacle, clear.robots,
+        clear.obstacle_collision, clear.robot_collision, state.contact, state.collisions,
+        state.robot_collision_events, state.obstacle_collision_events, state.min_clearance, state.goal,
+        state.goal_distance, state.goal_time, state.goal_reached, dt, params.config.task.goal_tolerance,
+        params.end_rules, pair_error, sq_error_sum, max_error, contact, collisions, new_collisions, robot_events,
+        obstacle_events, min_clearance, goal_distance, goal_time, goal_reached, terminated, truncated)
     tracking_sq = state.tracking_sq
-    ref = reference_states(params, time)
-    if ref is not None:
+    if params.trajectory is not None:
+        ref = params.trajectory.states(step * dt)
         tracking_sq = np.sum((pose[:, 0, :2] - ref["pose"][:, :2]) ** 2, -1)
 
-    cfg = params.config
-    collided = new_collisions.sum(-1) > 0
-    terminated = (collided & (cfg.collision == "terminate")) | (goal_reached & cfg.task.terminate_on_goal)
-    truncated = step >= params.max_cycles
-    if params.trajectory is not None and cfg.task.end_with_trajectory:
-        truncated = truncated | (time >= params.trajectory.duration - 1e-9)
-    truncated = truncated & ~terminated
-
-    return dataclasses.replace(
-        state,
+    return _new_state(
         step=step,
         pose=pose,
         command=command,
@@ -610,22 +630,37 @@ def step_world(params: WorldParams, state: WorldState, actions: np.ndarray, rng:
         sonar_ranges=reading.ranges,
         sonar_fired=reading.fired,
         sonar_true=reading.true_ranges,
+        scene=state.scene,
+        goal=state.goal,
+        leader=state.leader,
+        offset=state.offset,
+        shape_code=state.shape_code,
+        nominal=state.nominal,
         pair_error=pair_error,
         sq_error_sum=sq_error_sum,
         max_error=max_error,
         contact=contact,
-        collisions=state.collisions + new_collisions,
+        collisions=collisions,
         new_collisions=new_collisions,
-        robot_collision_events=state.robot_collision_events + onset[..., :-1].sum((-1, -2)) // 2,
-        obstacle_collision_events=state.obstacle_collision_events + onset[..., -1].sum(-1),
-        min_clearance=np.minimum(state.min_clearance, np.minimum(clear.obstacle.min(-1), clear.robots.min((-1, -2)))),
-        goal_distance=gdist,
+        robot_collision_events=robot_events,
+        obstacle_collision_events=obstacle_events,
+        min_clearance=min_clearance,
+        goal_distance=goal_distance,
+        goal_start_distance=state.goal_start_distance,
         goal_reached=goal_reached,
         goal_time=goal_time,
         tracking_sq=tracking_sq,
         terminated=terminated,
         truncated=truncated,
     )
+
+
+def _new_state(**fields: object) -> WorldState:
+    """Build a WorldState from every one of its fields without the per-field cost of a frozen
+    dataclass ``__init__`` (the hot path of :func:`step_world`; the object is the same)."""
+    state = object.__new__(WorldState)
+    state.__dict__.update(fields)
+    return state
 
 
 def replace_worlds(old: WorldState, index: np.ndarray, fresh: WorldState) -> WorldState:
