@@ -5,8 +5,8 @@ One run measures env-steps/s and agent-steps/s for:
 * ``formation_env`` PettingZoo Parallel API, B = 1, scenario ``fujimori2018_large_obstacle`` (3 robots);
 * ``formation_env`` batched core (:class:`formation_env.vector.BatchedFormationEnv`),
   B in {1, 64, 1024, 4096};
-* PettingZoo MPE2 ``simple_spread_v3`` Parallel API, N = 3, continuous actions, B = 1 (if ``mpe2``
-  is installed);
+* PettingZoo MPE2 ``simple_spread`` (the newest ``_vN`` installed) Parallel API, N = 3, continuous
+  actions, B = 1 (if ``mpe2`` is installed);
 * VMAS on CPU, a small custom scenario written below (3 ``DiffDrive`` agents, each with a 24-ray ``Lidar``
   that sees 5 circular obstacles and the other agents; lidar readings are part of the observation),
   num_envs in {1, 64, 1024, 4096}, ``torch.set_num_threads(2)`` (if ``vmas`` is installed), plus one
@@ -39,10 +39,12 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import importlib
 import importlib.metadata
 import importlib.util
 import json
 import os
+import pkgutil
 import platform
 import pstats
 import sys
@@ -100,14 +102,12 @@ class Budget:
 # --------------------------------------------------------------------------------------------- timing
 
 
-def time_loop(run: Callable[[int], None], budget: Budget,
-              min_steps: int = 3) -> tuple[int, list[float], list[float]]:
-    """Warm up ``run`` (which performs n loop iterations), pick a step count, time ``budget.reps`` reps.
+def calibrate(run: Callable[[int], None], budget: Budget, min_steps: int = 3) -> int:
+    """Warm up ``run`` (which performs n loop iterations) and return the step count of one repetition.
 
     After one untimed step, the warm-up doubles the step count until one call takes at least
     ``budget.warmup_s / 2`` (or the total warm-up exceeds ``budget.warmup_s``); its last rate fixes
-    ``n`` so that one repetition takes about ``budget.rep_s``.  Returns (n, wall seconds of each
-    repetition, process CPU seconds of each repetition (all threads, ``time.process_time``)).
+    the count so that one repetition takes about ``budget.rep_s``.
     """
     run(1)  # one-time costs (first-call allocations, lazy caches) stay out of the calibration
     n, spent, rate = 1, 0.0, 0.0
@@ -120,14 +120,33 @@ def time_loop(run: Callable[[int], None], budget: Budget,
         if dt >= budget.warmup_s / 2 or spent >= budget.warmup_s:
             break
         n *= 2
-    steps = max(min_steps, int(rate * budget.rep_s))
-    times, cpu = [], []
-    for _ in range(budget.reps):
-        c0, t0 = time.process_time(), time.perf_counter()
-        run(steps)
-        times.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return steps, times, cpu
+    return max(min_steps, int(rate * budget.rep_s))
+
+
+def time_interleaved(runs: list[Callable[[int], None]], budget: Budget,
+                     reps: int | None = None) -> list[tuple[int, list[float], list[float]]]:
+    """Calibrate each of ``runs``, then time ``reps`` (default ``budget.reps``) repetitions of each,
+    round-robin (repetition 1 of every case, then repetition 2, ...), so that a slow phase of a shared
+    machine hits every case alike.
+
+    Returns per run (steps per repetition, wall seconds of each repetition, process CPU seconds of
+    each repetition (all threads, ``time.process_time``)).
+    """
+    steps = [calibrate(run, budget) for run in runs]
+    times: list[list[float]] = [[] for _ in runs]
+    cpu: list[list[float]] = [[] for _ in runs]
+    for _ in range(budget.reps if reps is None else reps):
+        for k, run in enumerate(runs):
+            c0, t0 = time.process_time(), time.perf_counter()
+            run(steps[k])
+            times[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
+    return [(steps[k], times[k], cpu[k]) for k in range(len(runs))]
+
+
+def time_loop(run: Callable[[int], None], budget: Budget) -> tuple[int, list[float], list[float]]:
+    """:func:`time_interleaved` for one case."""
+    return time_interleaved([run], budget)[0]
 
 
 def fill(result: CaseResult, steps: int, times: list[float], cpu: list[float], worlds: int) -> CaseResult:
@@ -156,11 +175,14 @@ def make_formation_parallel() -> Any:
     return formation_env.parallel_env(SCENARIO, max_cycles=MAX_CYCLES, collision="count")
 
 
-def time_parallel_env(env: Any, res: CaseResult, budget: Budget) -> None:
-    """Time a PettingZoo Parallel env in a user loop (``env.step({agent: action})``, reset when done).
+def parallel_env_runner(env: Any, res: CaseResult, read_packets: bool = False) -> Callable[[int], None]:
+    """The timed loop of a PettingZoo Parallel env (``env.step({agent: action})``, reset when done).
 
     Random actions are drawn once from the agents' Box space (pool of ACTION_POOL) outside the timed
-    region; the same routine times formation_env and MPE2 so both are measured identically.
+    region; the same loop times formation_env and MPE2 so both are measured identically. With
+    ``read_packets`` the loop also reads every agent's ``infos[agent]["packet"]`` after each step
+    (formation_env fills its packets in on first access; scripted policies read them all). Resets
+    are counted in ``res.resets``.
     """
     env.reset(seed=0)
     agents = list(env.possible_agents)
@@ -171,7 +193,7 @@ def time_parallel_env(env: Any, res: CaseResult, budget: Budget) -> None:
     rng = np.random.default_rng(0)
     raw = rng.uniform(low, high, size=(ACTION_POOL, len(agents), *space.shape)).astype(np.float32)
     pool = [{a: raw[k, i].copy() for i, a in enumerate(agents)} for k in range(ACTION_POOL)]
-    counter = {"i": 0, "resets": 0}
+    counter = {"i": 0}
 
     def run(n: int) -> None:
         i, resets = counter["i"], 0
@@ -179,26 +201,56 @@ def time_parallel_env(env: Any, res: CaseResult, budget: Budget) -> None:
             if not env.agents:
                 env.reset()
                 resets += 1
-            env.step(pool[i % ACTION_POOL])
+            infos = env.step(pool[i % ACTION_POOL])[4]
+            if read_packets:
+                for info in infos.values():
+                    info["packet"].sonar_ranges  # noqa: B018 - the first access fills the packet in
             i += 1
         counter["i"] = i
-        counter["resets"] += resets
+        res.resets += resets
 
-    steps, times, cpu = time_loop(run, budget)
-    fill(res, steps, times, cpu, 1)
-    res.resets = counter["resets"]
-    env.close()
+    return run
 
 
-def bench_formation_parallel(budget: Budget) -> CaseResult:
-    """formation_env PettingZoo Parallel API, B = 1: ``env.step({agent: action})`` in a user loop."""
-    res = CaseResult("formation_env PZ parallel", "formation_env", "pettingzoo-parallel", 1, N_AGENTS)
-    try:
-        time_parallel_env(make_formation_parallel(), res, budget)
-    except Exception as exc:  # noqa: BLE001 - report the failure in the table, keep going
-        res.status = error_text(exc)
-        traceback.print_exc(file=sys.stderr)
-    return res
+def formation_parallel_case(read_packets: bool = False) -> tuple[CaseResult, Callable[[], Any]]:
+    """formation_env PettingZoo Parallel API, B = 1: ``env.step({agent: action})`` in a user loop
+    (``read_packets``: also read every sensor packet, as a scripted-policy loop does)."""
+    if read_packets:
+        res = CaseResult("formation_env PZ + packets read", "formation_env", "pettingzoo-parallel+packets", 1,
+                         N_AGENTS)
+    else:
+        res = CaseResult("formation_env PZ parallel", "formation_env", "pettingzoo-parallel", 1, N_AGENTS)
+    return res, make_formation_parallel
+
+
+def bench_parallel_group(cases: list[tuple[CaseResult, Callable[[], Any] | None]], read_packets: list[bool],
+                         budget: Budget) -> list[CaseResult]:
+    """Time the B = 1 PettingZoo cases together: their repetitions interleave (:func:`time_interleaved`,
+    2 more repetitions than ``budget.reps``), so ratio (a) compares runs made under the same load.
+    A case whose maker is None (not installed) or fails keeps its status and is left out."""
+    runs, live, envs = [], [], []
+    for (res, make), packets in zip(cases, read_packets):
+        if make is None:
+            continue
+        try:
+            env = make()
+            runs.append(parallel_env_runner(env, res, packets))
+            live.append(res)
+            envs.append(env)
+        except Exception as exc:  # noqa: BLE001 - report the failure in the table, keep going
+            res.status = error_text(exc)
+            traceback.print_exc(file=sys.stderr)
+    if runs:
+        try:
+            for res, (steps, times, cpu) in zip(live, time_interleaved(runs, budget, budget.reps + 2)):
+                fill(res, steps, times, cpu, 1)
+        except Exception as exc:  # noqa: BLE001
+            for res in live:
+                res.status = error_text(exc)
+            traceback.print_exc(file=sys.stderr)
+    for env in envs:
+        env.close()
+    return [res for res, _ in cases]
 
 
 def bench_formation_batched(batch: int, budget: Budget) -> CaseResult:
@@ -239,23 +291,36 @@ def bench_formation_batched(batch: int, budget: Budget) -> CaseResult:
 # --------------------------------------------------------------------------------------------- MPE2
 
 
-def bench_mpe2(budget: Budget) -> CaseResult:
-    """PettingZoo MPE2 simple_spread_v3 (N = 3, continuous actions), Parallel API, B = 1."""
-    res = CaseResult("MPE2 simple_spread_v3 PZ parallel", "mpe2", "pettingzoo-parallel", 1, N_AGENTS)
+def simple_spread_module() -> Any:
+    """The newest ``mpe2.simple_spread_vN`` module installed (mpe2 1.2 renamed v3 to v4)."""
+    import mpe2
+
+    versions = sorted(
+        int(m.name.rsplit("_v", 1)[1])
+        for m in pkgutil.iter_modules(mpe2.__path__)
+        if m.name.startswith("simple_spread_v") and m.name.rsplit("_v", 1)[1].isdigit()
+    )
+    if not versions:
+        raise ImportError(f"mpe2 {getattr(mpe2, '__version__', '?')} has no simple_spread_vN module")
+    return importlib.import_module(f"mpe2.simple_spread_v{versions[-1]}")
+
+
+def mpe2_case() -> tuple[CaseResult, Callable[[], Any] | None]:
+    """PettingZoo MPE2 simple_spread (newest version, N = 3, continuous actions), Parallel API, B = 1."""
+    res = CaseResult("MPE2 simple_spread PZ parallel", "mpe2", "pettingzoo-parallel", 1, N_AGENTS)
     if importlib.util.find_spec("mpe2") is None:
         res.status = "not installed"
-        return res
-    try:
-        from mpe2 import simple_spread_v3
+        return res, None
 
-        env = simple_spread_v3.parallel_env(N=N_AGENTS, max_cycles=MAX_CYCLES, continuous_actions=True)
+    def make() -> Any:
+        module = simple_spread_module()
+        res.case = f"MPE2 {module.__name__.rsplit('.', 1)[1]} PZ parallel"
+        env = module.parallel_env(N=N_AGENTS, max_cycles=MAX_CYCLES, continuous_actions=True)
         space = env.action_space(env.possible_agents[0])
-        time_parallel_env(env, res, budget)
         res.note = f"actions U{(float(space.low[0]), float(space.high[0]))}^{space.shape[0]} (its Box space)"
-    except Exception as exc:  # noqa: BLE001
-        res.status = error_text(exc)
-        traceback.print_exc(file=sys.stderr)
-    return res
+        return env
+
+    return res, make
 
 
 # --------------------------------------------------------------------------------------------- VMAS
@@ -399,11 +464,12 @@ def machine_info() -> dict[str, Any]:
         pass
     thread_vars = {k: v for k, v in sorted(os.environ.items())
                    if k.startswith("OPENBLAS") or k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
-                                                       "FORMATION_ENV_GEOMETRY_THREADS", "OMP_WAIT_POLICY")}
+                                                       "FORMATION_ENV_THREADS", "FORMATION_ENV_GEOMETRY_THREADS",
+                                                       "OMP_WAIT_POLICY")}
     try:
-        from formation_env import geometry
+        from formation_env import kernels
 
-        fe_threads: Any = getattr(geometry, "_NUM_THREADS", "unknown")
+        fe_threads: Any = kernels.num_threads()
     except Exception as exc:  # noqa: BLE001
         fe_threads = f"unavailable ({type(exc).__name__})"
     return {
@@ -413,10 +479,11 @@ def machine_info() -> dict[str, Any]:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "numba": _version("numba"),
         "numpy_blas": blas,
         "thread_env_vars": thread_vars,
         "openblas_env_set": any(k.startswith("OPENBLAS") for k in thread_vars),
-        "formation_env_geometry_threads": fe_threads,
+        "formation_env_kernel_threads": fe_threads,
         "load_average_1_5_15min": _load_average(),
         "pettingzoo": _version("pettingzoo"),
         "mpe2": _version("mpe2"),
@@ -433,7 +500,8 @@ def print_machine(info: dict[str, Any]) -> None:
     print("== machine ==")
     print(f"cpu: {info['cpu']} | os.cpu_count()={info['cpu_count']} usable cores={info['usable_cores']}")
     print(f"platform: {info['platform']} | python {info['python']}")
-    print(f"numpy {info['numpy']} (BLAS: {info['numpy_blas']}) | pettingzoo {info['pettingzoo']} | "
+    print(f"numpy {info['numpy']} (BLAS: {info['numpy_blas']}) | numba {info['numba']} | "
+          f"pettingzoo {info['pettingzoo']} | "
           f"mpe2 {info['mpe2']} | vmas {info['vmas']} | torch {info['torch']}")
     load = info["load_average_1_5_15min"]
     if load is not None:
@@ -442,8 +510,8 @@ def print_machine(info: dict[str, Any]) -> None:
         print(f"load average before the run (1/5/15 min): {load[0]} / {load[1]} / {load[2]}{warn}")
     env_txt = ", ".join(f"{k}={v}" for k, v in info["thread_env_vars"].items()) or "none set"
     print(f"OPENBLAS env vars set: {'yes' if info['openblas_env_set'] else 'no'} "
-          f"(thread env vars: {env_txt}) | formation_env ray-kernel threads: "
-          f"{info['formation_env_geometry_threads']} | "
+          f"(thread env vars: {env_txt}) | formation_env kernel threads: "
+          f"{info['formation_env_kernel_threads']} | "
           f"VMAS: torch.set_num_threads({info.get('vmas_torch_threads')})")
 
 
@@ -479,6 +547,11 @@ def compute_ratios(results: list[CaseResult], batches: tuple[int, ...]) -> list[
         ratio_a["ratio"] = fe_pz.env_steps_per_s / mpe.env_steps_per_s
         ratio_a["verdict"] = "PASS" if ratio_a["ratio"] >= TARGET_RATIO else "MISS"
     out.append(ratio_a)
+    fe_read = _find(results, "formation_env", "pettingzoo-parallel+packets", 1)
+    if fe_read and mpe:
+        ratio = fe_read.env_steps_per_s / mpe.env_steps_per_s
+        out.append({"name": "(a, packets read) the same with every sensor packet read after each step",
+                    "target": TARGET_RATIO, "ratio": ratio, "verdict": "PASS" if ratio >= TARGET_RATIO else "MISS"})
 
     b = max(batches)
     fe_b = _find(results, "formation_env", "batched-core", b)
@@ -624,8 +697,8 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     results: list[CaseResult] = []
     # Order: the torch-based VMAS cases run last so torch's thread pool cannot disturb the numpy cases.
-    results.append(bench_formation_parallel(budget))
-    results.append(bench_mpe2(budget))
+    results += bench_parallel_group([formation_parallel_case(), formation_parallel_case(read_packets=True),
+                                     mpe2_case()], [False, True, False], budget)
     for b in BATCH_SIZES:
         if b in batches:
             results.append(bench_formation_batched(b, budget))

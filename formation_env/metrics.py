@@ -49,17 +49,30 @@ def mde_matrices(params: WorldParams, state: WorldState) -> dict[str, np.ndarray
     }
 
 
-def step_metrics(params: WorldParams, state: WorldState) -> dict[str, np.ndarray]:
-    """Current values for ``infos`` (each (B,)): worst |Delta l| now, running MDE/MAX, collisions, clearance."""
+STEP_METRIC_NAMES: tuple[str, ...] = ("max_abs_pair_error", "mde", "max", "collisions", "min_clearance")
+"""Keys of :func:`step_metrics` and :func:`world_step_metrics`, in order."""
+
+
+def _running(params: WorldParams, state: WorldState) -> np.ndarray:
     running = np.empty((3, state.batch))
     bookkeeping.running_metrics(state.step, state.pair_error, state.sq_error_sum, state.max_error, params.dt, running)
-    return {
-        "max_abs_pair_error": running[0],
-        "mde": running[1],
-        "max": running[2],
-        "collisions": state.robot_collision_events + state.obstacle_collision_events,
-        "min_clearance": state.min_clearance,
-    }
+    return running
+
+
+def step_metrics(params: WorldParams, state: WorldState) -> dict[str, np.ndarray]:
+    """Current values for ``infos`` (each (B,)): worst |Delta l| now [m], running MDE and MAX [m],
+    collision events so far, smallest body-obstacle clearance so far [m] (keys :data:`STEP_METRIC_NAMES`)."""
+    running = _running(params, state)
+    values = (running[0], running[1], running[2], state.robot_collision_events + state.obstacle_collision_events,
+              state.min_clearance)
+    return dict(zip(STEP_METRIC_NAMES, values))
+
+
+def world_step_metrics(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, float]:
+    """:func:`step_metrics` of one world as Python floats (what ``infos[agent]["step_metrics"]`` holds)."""
+    worst, mde, mx = _running(params, state)[:, world].tolist()
+    collisions = float(state.robot_collision_events[world] + state.obstacle_collision_events[world])
+    return dict(zip(STEP_METRIC_NAMES, (worst, mde, mx, collisions, float(state.min_clearance[world]))))
 
 
 def episode_summary(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, Any]:

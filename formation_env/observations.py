@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 
 import numpy as np
 
@@ -128,19 +128,23 @@ def _trajectory_state(ref: dict[str, np.ndarray], k: int) -> TrajectoryState:
     )
 
 
-def _packet_constants(params: WorldParams) -> tuple[dict[str, object], ...]:
-    """Per robot, the packet fields that never change during an episode (cached on ``params``)."""
+def _packet_constants(params: WorldParams) -> tuple[tuple[dict[str, object], int], ...]:
+    """Per robot, the packet fields that never change during an episode and the robot's number of
+    transducers (cached on ``params``)."""
     cached = params.__dict__.get("_packet_constants")
     if cached is None:
         sp = params.sonar
         cached = tuple(
-            {
-                "agent": agent, "dt": params.dt, "model": model.name, "sonar_angles": model.sonar_angles,
-                "sonar_positions": model.sonar_positions, "range_min": float(sp.range_min[i]),
-                "range_max": float(sp.range_max[i]), "cone_width": float(sp.cone_width),
-                "v_max": float(params.v_max[i]), "omega_max": float(params.omega_max[i]),
-                "goal_tolerance": float(params.config.task.goal_tolerance),
-            }
+            (
+                {
+                    "agent": agent, "dt": params.dt, "model": model.name, "sonar_angles": model.sonar_angles,
+                    "sonar_positions": model.sonar_positions, "range_min": float(sp.range_min[i]),
+                    "range_max": float(sp.range_max[i]), "cone_width": float(sp.cone_width),
+                    "v_max": float(params.v_max[i]), "omega_max": float(params.omega_max[i]),
+                    "goal_tolerance": float(params.config.task.goal_tolerance),
+                },
+                model.n_sonars,
+            )
             for i, (agent, model) in enumerate(zip(params.agents, params.models))
         )
         params.__dict__["_packet_constants"] = cached  # frozen dataclass: cache like functools.cached_property
@@ -150,50 +154,71 @@ def _packet_constants(params: WorldParams) -> tuple[dict[str, object], ...]:
 def build_packets(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, SensorPacket]:
     """The sensor packet of every robot of one world (no ground truth inside).
 
-    The packets' arrays are copies: changing them does not change the world state.
+    The packets are deferred (:meth:`SensorPacket.deferred`): their per-step fields are read from
+    ``state`` when one of them is first accessed. World states are never modified in place (every
+    step makes a new one), so a packet reads the values of ``state`` whenever it is looked at. The
+    packets' arrays are copies: changing them does not change the world state.
     """
-    b = world
-    time = float(state.step[b] * params.dt)
-    ref = reference_states(params, np.array([time]))
-    own_reference = _trajectory_state(ref, 0) if ref is not None else None
-    est = state.estimator.estimate[b].copy()
-    vel = state.estimator.velocity_estimate[b].copy()
-    cmd = state.command[b].copy()
-    ranges = state.sonar_ranges[b].copy()
-    fired = state.sonar_fired[b].copy()
-    offset = state.offset[b].copy()
-    leaders = state.leader[b].tolist()
-    codes = state.shape_code[b].tolist()
-    goal = state.goal[b]
-    has_goal = bool(np.isfinite(goal).all())
-    communicate = params.config.communication
-    agents = params.agents
-    packets = {}
-    for i, const in enumerate(_packet_constants(params)):
-        s = params.models[i].n_sonars
-        lead = leaders[i]
+    source = _PacketSource(params, state, world)
+    return {const["agent"]: SensorPacket.deferred(const, partial(source.fields, i, n_sonars))
+            for i, (const, n_sonars) in enumerate(_packet_constants(params))}
+
+
+class _PacketSource:
+    """The per-step packet data of one world of a state, copied out of it on first use."""
+
+    def __init__(self, params: WorldParams, state: WorldState, world: int) -> None:
+        self.params, self.state, self.world = params, state, world
+
+    @cached_property
+    def rows(self) -> dict[str, object]:
+        """Copies of the world's arrays, split into per-robot rows, and the values all packets share."""
+        params, state, b = self.params, self.state, self.world
+        time = state.step.item(b) * params.dt
+        reference = None
+        if params.trajectory is not None:
+            reference = _trajectory_state(reference_states(params, np.array([time])), 0)
+        offset = state.offset[b].copy()
+        gx, gy = state.goal[b].tolist()
+        return {
+            # iterating an array yields its row views: one copy per field serves every robot
+            "time": time, "reference": reference,
+            "est": list(state.estimator.estimate[b].copy()), "vel": list(state.estimator.velocity_estimate[b].copy()),
+            "cmd": list(state.command[b].copy()), "ranges": list(state.sonar_ranges[b].copy()),
+            "fired": list(state.sonar_fired[b].copy()), "offset": list(offset), "offset_xy": offset.tolist(),
+            "leaders": state.leader[b].tolist(), "codes": state.shape_code[b].tolist(),
+            "goal": state.goal[b] if math.isfinite(gx) and math.isfinite(gy) else None,
+            "width": state.sonar_ranges.shape[2],
+        }
+
+    def fields(self, i: int, n_sonars: int) -> dict[str, object]:
+        """The per-step fields of robot ``i`` (with ``n_sonars`` transducers)."""
+        r = self.rows
+        agents = self.params.agents
+        lead = r["leaders"][i]
+        est, vel, cmd = r["est"], r["vel"], r["cmd"]
         broadcast = None
-        if communicate and lead >= 0:
-            broadcast = LeaderBroadcast(
+        if self.params.config.communication and lead >= 0:
+            broadcast = LeaderBroadcast.trusted(
                 agent=agents[lead], pose=est[lead].copy(), velocity=vel[lead].copy(),
-                command=cmd[lead].copy(), reference=own_reference if lead == 0 else None,
+                command=cmd[lead].copy(), reference=r["reference"] if lead == 0 else None,
             )
-        ox, oy = offset[i].tolist()
-        packets[const["agent"]] = SensorPacket.trusted(
-            const,
-            time=time,
-            sonar_ranges=ranges[i, :s],
-            sonar_fired=fired[i, :s],
-            pose_estimate=est[i],
-            velocity_estimate=vel[i],
-            last_command=cmd[i],
-            leader=agents[lead] if lead >= 0 else None,
-            reference_offset=offset[i],
-            reference_distance=math.hypot(ox, oy),
-            reference_bearing=math.atan2(-oy, -ox) if lead >= 0 else 0.0,
-            shape_code=codes[i],
-            goal=goal.copy() if has_goal else None,
-            reference=own_reference if i == 0 else None,
-            leader_broadcast=broadcast,
-        )
-    return packets
+        ox, oy = r["offset_xy"][i]
+        full = n_sonars == r["width"]
+        goal = r["goal"]
+        return {
+            "time": r["time"],
+            "sonar_ranges": r["ranges"][i] if full else r["ranges"][i][:n_sonars],
+            "sonar_fired": r["fired"][i] if full else r["fired"][i][:n_sonars],
+            "pose_estimate": est[i],
+            "velocity_estimate": vel[i],
+            "last_command": cmd[i],
+            "leader": agents[lead] if lead >= 0 else None,
+            "reference_offset": r["offset"][i],
+            "reference_distance": math.hypot(ox, oy),
+            "reference_bearing": math.atan2(-oy, -ox) if lead >= 0 else 0.0,
+            "shape_code": r["codes"][i],
+            "goal": goal.copy() if goal is not None else None,
+            "reference": r["reference"] if i == 0 else None,
+            "leader_broadcast": broadcast,
+        }

@@ -46,9 +46,12 @@ omega, gyro bias); random-walk velocity model. Each step:
    not measure far better. (Turning the lateral update on changes the drift figures below by < 1 %.)
 3. Move the pose along the exact arc of the updated (v, omega). The measurements describe the motion
    of the step just simulated, so a noiseless filter reproduces the true pose exactly. Covariance:
-   ``P <- G P G^T + (F K) R (F K)^T + diag(ekf_process_noise) dt``, G = F (I - K H). This is the
-   Joseph-form update followed by the propagation with the arc Jacobian F (its omega column to first
-   order), computed in one product, then symmetrised.
+   ``P <- F [(I - K H) P (I - K H)^T + K R K^T] F^T + diag(ekf_process_noise) dt``: the Joseph-form
+   update (the accelerometer update, if on, in Joseph form too) followed by the propagation with the
+   arc Jacobian F at the updated mean (its omega column to first order), then symmetrised.
+
+The arithmetic of one step runs per robot in the compiled kernel
+:func:`formation_env.kernels.estimator.step_estimators` (one implementation for every batch size).
 
 The filter's measurement variances come from the same parameters as the simulated sensors (the
 filter is told the step's slip intensity), so ``params.scaled(0)`` gives an exact filter. The EKF
@@ -93,9 +96,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
 
+import numba
 import numpy as np
 
 from formation_env.errors import ConfigError
+from formation_env.kernels import estimator as ek
 
 POSE_SOURCES: tuple[str, ...] = ("ground_truth", "odometry", "ekf")
 EKF_STATE: tuple[str, ...] = ("x", "y", "theta", "v", "omega", "gyro_bias")
@@ -105,17 +110,6 @@ N_NOISE_STEP = 8  # standard normals per robot drawn by every step_estimator cal
 
 _R_FLOOR = 1e-10  # measurement-variance floor of the EKF
 _P_FLOOR = 1e-12  # initial bias-variance floor of the EKF
-_TWO_PI = 2.0 * np.pi
-# adjugate of a flattened 3x3 matrix s: adj = s[I0] * s[I2] - s[I1] * s[I3] (rows of this table)
-_ADJ_INDEX = np.array(
-    [
-        [4, 2, 1, 5, 0, 2, 3, 1, 0],
-        [5, 1, 2, 3, 2, 0, 4, 0, 1],
-        [8, 7, 5, 6, 8, 3, 7, 6, 4],
-        [7, 8, 4, 8, 6, 5, 6, 7, 3],
-    ]
-)
-_BIG_BATCH = 64  # above this many robots (B * N), step_estimator works on (B*N,) columns where it pays
 
 # scalar noise magnitudes multiplied by OdometryParams.scaled
 _NOISE_FIELDS = (
@@ -288,65 +282,51 @@ class OdometryParams:
         f = _check_scalar("scaled.factor", factor)
         return replace(self, **{name: getattr(self, name) * f for name in _NOISE_FIELDS})
 
-    def _constants(self, dt: float) -> dict:
-        """Constant arrays for step length ``dt`` (cached per dt)."""
+    def _constants(self, dt: float) -> np.ndarray:
+        """Packed constants of the step kernel for step length ``dt`` [s]: (N, N_CONST), cached per dt.
+
+        Row i holds robot i's nominal geometry, its pose source and every derived noise magnitude
+        and filter constant (layout: the ``C_*`` indices of :mod:`formation_env.kernels.estimator`).
+        """
         c = self._cache.get(dt)
         if c is not None:
             return c
         r, b = self.wheel_radius, self.track_width
-        n = r.size
-        m2 = np.zeros((n, 3, 2))  # (wheel v, wheel omega, -wheel omega) = m2 @ (phi_left, phi_right)
-        m2[:, 0, 0] = m2[:, 0, 1] = 0.5 * r
-        m2[:, 1, 0] = m2[:, 2, 1] = -r / b
-        m2[:, 1, 1] = m2[:, 2, 0] = r / b
-        ft0 = np.eye(K_STATE)  # transposed arc Jacobian without the heading-dependent entries
-        ft0[4, 2] = dt
+        half_r = 0.5 * r
+        r_over_b = r / b
+        hh, hg, gg = half_r * half_r, half_r * r_over_b, r_over_b * r_over_b
         var_g = self.gyro_noise_std**2 / dt
-        imu_map = np.zeros((6, 3))  # (v, omega, dv, domega, bias, v omega) -> (omega + bias, dv/dt, v omega)
-        imu_map[1, 0] = imu_map[4, 0] = imu_map[5, 2] = 1.0
-        imu_map[2, 1] = 1.0 / dt
-        # (r_left, r_right) @ r_wheels = flattened m2 diag(r) m2^T; the track term adds to both wheels
-        r_wheels = np.einsum("nai,nbi->niab", m2, m2).reshape(n, 2, 9)
-        r_map = np.concatenate((r_wheels, r_wheels.sum(axis=1, keepdims=True)), axis=1)  # (n, 3, 9)
-        q_map = np.array([[1.0, 0.0, -1.0], [0.0, 1.0, 1.0]])
-        q_map[:, 2] *= self.track_error_std / np.sqrt(2.0)
-        # constant part of cov(z'): encoder noise floor, gyro, the extra variances of ekf_wheel_var
+        k0 = self.wheel_noise_abs**2 + _R_FLOOR  # encoder noise floor, on both wheels
         wv, ww = self.ekf_wheel_var
-        r_const = np.array([[wv, 0.0, 0.0], [0.0, ww, -ww], [0.0, -ww, ww + var_g + _R_FLOOR]]).reshape(1, 9)
-        r_const = r_const + (self.wheel_noise_abs**2 + _R_FLOOR) * r_wheels.sum(axis=1, keepdims=True)  # (n,1,9)
-        # slip_std * slip intensity = min(|(v, omega, dv, domega, bias, v omega)| @ slip, slip_std)
-        slip = np.array([0.0, 1.0 / self.slip_omega_ref, 1.0 / self.slip_accel_ref, 1.0 / self.slip_alpha_ref, 0, 0])
-        slip[2:4] /= dt
-        slip *= self.slip_std
-        c = {
-            "m2_t": np.ascontiguousarray(np.swapaxes(m2, -1, -2)),
-            # scale of the 8 normals: wheel rel (x s later), wheel abs (2), bias walk, gyro, accel x, y
-            "nscale": np.array(
-                [1.0, 1.0, self.wheel_noise_abs, self.wheel_noise_abs, self.gyro_bias_walk * np.sqrt(dt)]
-                + [np.sqrt(var_g), self.accel_noise_std, self.accel_noise_std]
-            ),
-            "slip": slip,
-            "imu_map": imu_map,
-            "q_map": q_map,
-            "r_const": r_const,
-            "r_map": r_map,
-            "r_ay": self.accel_noise_std**2 + _R_FLOOR,
-            "eye": np.eye(K_STATE),
-            "gt": (self.pose_source == 0)[:, None],
-            "robots": np.arange(n),
-            "src_index": self.pose_source.copy(),
-            "uniform": int(self.pose_source[0]) if np.all(self.pose_source == self.pose_source[0]) else -1,
-            "any_gt": bool(np.any(self.pose_source == 0)),
-            "q_diag": np.asarray(self.ekf_process_noise) * dt,
-            "ft0_flat": ft0.reshape(36),
-            "perp": np.array([[-1.0, 1.0], [-0.5 * dt, 0.5 * dt]]),
-        }
-        # all robots share r and b: the per-robot constant matrices collapse to one 2-D matrix, so
-        # their products run as one BLAS call on the flat (B*N, .) arrays
-        c["same_geom"] = bool(np.all(r == r[0]) and np.all(b == b[0]))
-        c["m2_t0"] = np.ascontiguousarray(c["m2_t"][0])
-        c["r_map0"] = np.ascontiguousarray(r_map[0])
-        c["r_const0"] = np.ascontiguousarray(r_const[0])
+        c = np.empty((r.size, ek.N_CONST))
+        c[:, ek.C_DT] = dt
+        c[:, ek.C_INV_DT] = 1.0 / dt
+        c[:, ek.C_HALF_DT] = 0.5 * dt
+        c[:, ek.C_WHEEL_ABS] = self.wheel_noise_abs
+        c[:, ek.C_BIAS_WALK] = self.gyro_bias_walk * np.sqrt(dt)
+        c[:, ek.C_GYRO] = np.sqrt(var_g)
+        c[:, ek.C_ACCEL] = self.accel_noise_std
+        # slip_std * slip intensity = min(|omega| c_w + |dv| c_dv + |domega| c_dw, slip_std)
+        c[:, ek.C_SLIP_W] = 1.0 / self.slip_omega_ref * self.slip_std
+        c[:, ek.C_SLIP_DV] = 1.0 / self.slip_accel_ref / dt * self.slip_std
+        c[:, ek.C_SLIP_DW] = 1.0 / self.slip_alpha_ref / dt * self.slip_std
+        c[:, ek.C_SLIP_MAX] = self.slip_std
+        c[:, ek.C_REL2] = self.wheel_noise_rel**2
+        c[:, ek.C_RAD2] = self.radius_error_std**2
+        c[:, ek.C_TRACK] = self.track_error_std / np.sqrt(2.0)
+        # constant part of cov(z'): encoder noise floor, gyro, the extra variances of ekf_wheel_var
+        c[:, ek.C_R00] = wv + k0 * (hh + hh)
+        c[:, ek.C_R11] = ww + k0 * (gg + gg)
+        c[:, ek.C_R22] = (ww + var_g + _R_FLOOR) + k0 * (gg + gg)
+        c[:, ek.C_R_ACCEL] = self.accel_noise_std**2 + _R_FLOOR
+        c[:, ek.C_Q : ek.C_Q + K_STATE] = np.asarray(self.ekf_process_noise) * dt
+        c[:, ek.C_USE_ACCEL] = 1.0 if self.ekf_use_accel else 0.0
+        c[:, ek.C_SOURCE] = self.pose_source
+        c[:, ek.C_HALF_R] = half_r
+        c[:, ek.C_R_OVER_B] = r_over_b
+        c[:, ek.C_HH] = hh
+        c[:, ek.C_HG] = hg
+        c[:, ek.C_GG] = gg
         if len(self._cache) > 8:
             self._cache.clear()
         self._cache[dt] = c
@@ -371,8 +351,9 @@ class EstimatorState:
         wheel_map: (B, N, 2, 2) derived from wheel_scale/track_scale at init: true wheel speeds
             (left, right) [rad/s] = ``(v, omega) @ wheel_map``.
 
-    Treat the arrays as read-only: fields may share memory (``estimate`` can be a view of
-    ``odom_pose``). Merge states with :meth:`select` or ``np.where``, never in place.
+    Treat the arrays as read-only: fields may share memory with other states (a step passes
+    ``wheel_scale``, ``track_scale`` and ``wheel_map`` on unchanged). Merge states with
+    :meth:`select` or ``np.where``, never in place.
     """
 
     odom_pose: np.ndarray
@@ -446,46 +427,6 @@ def init_estimator(params: OdometryParams, true_pose: np.ndarray, rng: np.random
     )
 
 
-def _accel_update(
-    x: np.ndarray, p: np.ndarray, gain_t: np.ndarray, rp: np.ndarray, accel_y: np.ndarray, c: dict
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Second, scalar update with the lateral accelerometer, h(x) = v * omega (flat (M, .) arrays).
-
-    Applies the Joseph form of the first update to ``p`` now, so that the accelerometer update sees
-    its posterior, and returns a zero gain for the caller's combined Joseph/propagation step.
-    """
-    eye = c["eye"]
-    a = np.broadcast_to(eye, p.shape).copy()
-    a[:, :, 3:] -= np.swapaxes(gain_t, -1, -2)
-    p = a @ p @ np.swapaxes(a, -1, -2) + np.swapaxes(gain_t, -1, -2) @ rp @ gain_t
-    hv = np.zeros(x.shape)
-    hv[:, 3:5] = x[:, 4:2:-1]  # dh/dv = omega, dh/domega = v
-    ph = (p @ hv[:, :, None])[:, :, 0]
-    var = c["r_ay"] + p[:, 3, 3] * p[:, 4, 4] + p[:, 3, 4] ** 2  # + second-order term of v * omega
-    kk = ph / ((hv * ph).sum(-1) + var)[:, None]
-    x = x + kk * (accel_y - x[:, 3] * x[:, 4])[:, None]
-    a = eye - kk[:, :, None] * hv[:, None, :]
-    p = a @ p @ np.swapaxes(a, -1, -2) + var[:, None, None] * (kk[:, :, None] * kk[:, None, :])
-    return x, p, np.zeros(gain_t.shape), rp
-
-
-def _per_robot(a: np.ndarray, mat: np.ndarray, mat0: np.ndarray, same: bool, n: int) -> np.ndarray:
-    """Flat (M, k) rows times per-robot (n, k, l) constant matrices -> (M, l); M = B * n.
-
-    With ``same`` (all robots share the matrix ``mat0``) this is a single 2-D BLAS product.
-    """
-    if same:
-        return a @ mat0
-    m, k = a.shape
-    return (a.reshape(m // n, n, 1, k) @ mat).reshape(m, mat.shape[-1])
-
-
-# flat (row-major) indices into a 6x6 matrix: the (v, omega, bias) block; the heading-dependent
-# entries of the transposed arc Jacobian (F^T[2, 0:2], F^T[4, 0:2], F^T[3, 0:2])
-_BB_FLAT = np.array([21, 22, 23, 27, 28, 29, 33, 34, 35])
-_FT_FLAT = np.array([12, 13, 24, 25, 18, 19])
-
-
 def step_estimator(
     params: OdometryParams,
     state: EstimatorState,
@@ -511,157 +452,73 @@ def step_estimator(
     """
     if not dt > 0.0:
         raise ConfigError(f"step_estimator.dt: {dt!r} must be > 0")
-    u = true_velocity
-    if u.shape != state.velocity_estimate.shape:
-        raise ConfigError(f"step_estimator.true_velocity: shape {u.shape}, expected {state.velocity_estimate.shape}")
-    c = params._constants(dt)
-    shape = u.shape[:-1]  # (B, N)
-    n = shape[-1]
-    m = u.size // 2  # B * N; everything below runs on flat (B*N, .) arrays (fewer, faster loops)
-    big = m > _BIG_BATCH
-    same = c["same_geom"]
-    sn = rng.standard_normal(shape + (N_NOISE_STEP,)).reshape(m, N_NOISE_STEP) * c["nscale"]
-    uf = u.reshape(m, 2)
+    shape = state.gyro_bias.shape  # (B, N)
+    shapes = _SHAPES.get(shape)
+    if shapes is None:
+        shapes = _output_shapes(shape)
+    if true_velocity.shape != shapes[0]:
+        raise ConfigError(f"step_estimator.true_velocity: shape {true_velocity.shape}, expected {shapes[0]}")
+    consts = params._constants(dt)
+    noise = rng.standard_normal(shapes[4])
+    odom, mean, cov = np.empty(shapes[1]), np.empty(shapes[2]), np.empty(shapes[3])
+    bias, estimate, velocity, imu = np.empty(shape), np.empty(shapes[1]), np.empty(shapes[0]), np.empty(shapes[1])
+    try:  # the kernel checks every shape (it returns False, writing nothing, if one is wrong)
+        ok = ek.step_estimators(
+            consts, noise, true_velocity, prev_true_velocity, true_pose, state.odom_pose, state.ekf_mean,
+            state.ekf_cov, state.gyro_bias, state.wheel_map, odom, mean, cov, bias, estimate, velocity, imu,
+        )
+    except numba.core.errors.TypingError:  # wrong number of dimensions, or not real-valued arrays
+        ok = False
+    if not ok:
+        _raise_shape_error(params, state, prev_true_velocity, true_pose)
+    # EstimatorState(...) without the frozen dataclass's per-field object.__setattr__ (a hot path at B = 1)
+    new = _new_object(EstimatorState)
+    d = new.__dict__
+    d["odom_pose"] = odom
+    d["ekf_mean"] = mean
+    d["ekf_cov"] = cov
+    d["gyro_bias"] = bias
+    d["wheel_scale"] = state.wheel_scale
+    d["track_scale"] = state.track_scale
+    d["estimate"] = estimate
+    d["velocity_estimate"] = velocity
+    d["imu"] = imu
+    d["wheel_map"] = state.wheel_map
+    return new
 
-    # --- encoders: true wheel speeds, slip + noise
-    bias = state.gyro_bias.reshape(m) + sn[:, 4]
-    vw = uf[:, 0:1] * uf[:, 1:2]
-    dv = uf - prev_true_velocity.reshape(m, 2)
-    ud = np.concatenate((uf, dv, bias[:, None], vw), axis=1)  # v, w, dv, dw, bias, v w
-    kappa = np.minimum(np.abs(ud) @ c["slip"], params.slip_std)  # slip_std * slip intensity
-    s2 = kappa * kappa + params.wheel_noise_rel**2  # relative wheel-speed variance this step
-    wm = state.wheel_map.reshape(m, 2, 2)
-    phi = np.einsum("mi,mij->mj", uf, wm) if big else (uf[:, None, :] @ wm)[:, 0, :]
-    phi *= 1.0 + np.sqrt(s2)[:, None] * sn[:, 0:2]
-    phi += sn[:, 2:4]
 
-    # --- IMU: (omega + bias, dv/dt, v omega) + noise
-    imu = ud @ c["imu_map"] + sn[:, 5:8]
+_new_object = object.__new__
+_SHAPES: dict[tuple[int, ...], tuple[tuple[int, ...], ...]] = {}
 
-    # --- EKF update. The measurements (phi_left, phi_right, gyro) with independent noise are mapped
-    # to z' = (wheel v, wheel omega, gyro - wheel omega), so that H = [e_v, e_omega, e_bias] and the
-    # innovation covariance S stays well conditioned when the noise is tiny; R' = cov(z').
-    x = state.ekf_mean.reshape(m, K_STATE)
-    p = state.ekf_cov.reshape(m, K_STATE, K_STATE)
-    zp = _per_robot(phi, c["m2_t"], c["m2_t0"], same, n)
-    zp[:, 2] += imu[:, 0]
-    y = zp - x[:, 3:]
-    # R' = M diag(r_left, r_right, r_gyro) M^T; wheel variance r_i = (s^2 + radius_error_std^2) phi_i^2
-    # + (track_error_std (phi_r - phi_l))^2 / 2 + wheel_noise_abs^2 (white noise, slip, stand-ins for the
-    # systematic radius and track errors); q = (phi_l^2, phi_r^2, (track_error_std (phi_r - phi_l))^2 / 2)
-    q = phi @ c["q_map"]
-    q *= q
-    q[:, 0:2] *= (s2 + params.radius_error_std**2)[:, None]
-    rpf = _per_robot(q, c["r_map"], c["r_map0"], same, n)
-    if same:
-        rpf += c["r_const0"]
-    else:
-        rpf.reshape(m // n, n, 9)[...] += c["r_const"].reshape(n, 9)
-    if big:  # closed-form inverse of the symmetric S = P_bb + R' on (M,) columns
-        pf = p.reshape(m, K_STATE * K_STATE)
-        s00, s01, s02, s11, s12, s22 = (pf[:, _BB_FLAT[i]] + rpf[:, i] for i in (0, 1, 2, 4, 5, 8))
-        a00 = s11 * s22 - s12 * s12
-        a01 = s02 * s12 - s01 * s22
-        a02 = s01 * s12 - s02 * s11
-        rdet = 1.0 / (s00 * a00 + s01 * a01 + s02 * a02)
-        adj = np.empty((m, 9))
-        for k, a in enumerate((a00, a01, a02, a01, s00 * s22 - s02 * s02, s01 * s02 - s00 * s12)):
-            np.multiply(a, rdet, out=adj[:, k])
-        adj[:, 6] = adj[:, 2]
-        adj[:, 7] = adj[:, 5]
-        np.multiply(s00 * s11 - s01 * s01, rdet, out=adj[:, 8])
-    else:
-        sf = (p[:, 3:, 3:] + rpf.reshape(m, 3, 3)).reshape(m, 9)  # S = P_bb + R' (flattened 3x3)
-        t = sf[:, _ADJ_INDEX]
-        t = t[:, 0:2, :] * t[:, 2:4, :]
-        adj = t[:, 0, :] - t[:, 1, :]  # adjugate of S
-        det = sf[:, None, 0:3] @ adj[:, 0::3, None]  # (m,1,1)
-    gain_t = adj.reshape(m, 3, 3) @ p[:, 3:, :]  # K^T (m,3,6); S^-1 = adj / det
-    if not big:
-        gain_t /= det
-    x = x + (np.einsum("mi,mij->mj", y, gain_t) if big else (y[:, None, :] @ gain_t)[:, 0, :])
-    rp = rpf.reshape(m, 3, 3)
-    if params.ekf_use_accel:
-        x, p, gain_t, rp = _accel_update(x, p, gain_t, rp, imu[:, 2], c)
 
-    # --- odometry and EKF pose along their arcs, as (2, M) arrays: row 0 odometry, row 1 EKF
-    arcs = np.concatenate((state.odom_pose.reshape(m, 3), zp[:, 0:2], x[:, 0:5]), axis=1).T.reshape(2, 5, m)
-    half = arcs[:, 4] * (0.5 * dt)
-    ha = np.abs(half) + 1e-300
-    dtch = np.sin(ha) / ha * dt  # dt * sin(h) / h
-    dist = arcs[:, 3] * dtch
-    mid = arcs[:, 2] + half
-    cos_m, sin_m = np.cos(mid), np.sin(mid)
-    new2 = np.empty((2, m, 3))  # new poses
-    nx, ny, nth = new2[..., 0], new2[..., 1], new2[..., 2]
-    np.multiply(dist, cos_m, out=nx)  # dx
-    np.multiply(dist, sin_m, out=ny)  # dy
+def _output_shapes(shape: tuple[int, ...]) -> tuple[tuple[int, ...], ...]:
+    """Shapes (B, N, 2), (B, N, 3), (B, N, 6), (B, N, 6, 6), (B, N, 8) for ``shape`` = (B, N) (cached)."""
+    out = (shape + (2,), shape + (3,), shape + (K_STATE,), shape + (K_STATE, K_STATE), shape + (N_NOISE_STEP,))
+    if len(_SHAPES) > 64:
+        _SHAPES.clear()
+    _SHAPES[shape] = out
+    return out
 
-    # --- EKF covariance: Joseph form and propagation in one, P <- G P G^T + (F K) R' (F K)^T + Q with
-    # G = F (I - K H); F is the arc Jacobian at the updated mean (built transposed, all contiguous).
-    # [G^T; (F K)^T] is built in one (M, 9, 6) buffer: P_new = [G, F K] [P G^T; R' (F K)^T]
-    lt = np.empty((m, 9, K_STATE))
-    ltf = lt.reshape(m, 9 * K_STATE)
-    ltf[:, :36] = c["ft0_flat"]
-    # F^T[2, 0:2], F^T[4, 0:2] = (1, dt/2) d (-sin, cos); F^T[3, 0:2] = dt chord (cos, sin) of the EKF arc
-    if big:  # (M,) columns: no loops over tiny inner dimensions
-        np.negative(ny[1], out=ltf[:, 12])
-        ltf[:, 13] = nx[1]
-        np.multiply(ny[1], -0.5 * dt, out=ltf[:, 24])
-        np.multiply(nx[1], 0.5 * dt, out=ltf[:, 25])
-    else:  # (dy, dx) of the EKF arc times [[-1, 1], [-dt/2, dt/2]]
-        np.multiply(new2[1, :, None, 1::-1], c["perp"], out=lt[:, 2:5:2, 0:2])
-    np.multiply(cos_m[1], dtch[1], out=ltf[:, 18])
-    np.multiply(sin_m[1], dtch[1], out=ltf[:, 19])
 
-    nx += arcs[:, 0]
-    ny += arcs[:, 1]
-    mid += half
-    mid += np.pi
-    np.remainder(mid, _TWO_PI, out=mid)
-    np.subtract(mid, np.pi, out=nth)
-    xn = np.concatenate((new2[1], x[:, 3:]), axis=1)
-    new2.flags.writeable = False  # odom_pose and estimate may be views of it
-
-    g_t = lt[:, :6]
-    fk_t = lt[:, 6:]
-    np.matmul(gain_t, g_t, out=fk_t)  # (F K)^T
-    g_t[:, 3:, :] -= fk_t
-    nn = np.empty((m, 9, K_STATE))
-    np.matmul(p, g_t, out=nn[:, :6])
-    np.matmul(rp, fk_t, out=nn[:, 6:])
-    raw = np.swapaxes(lt, -1, -2) @ nn
-    w = raw + np.swapaxes(raw, -1, -2)  # exactly symmetric
-    w *= 0.5
-    wf = w.reshape(m, K_STATE * K_STATE)
-    if big:
-        for k in range(K_STATE):
-            wf[:, 7 * k] += c["q_diag"][k]
-    else:
-        wf[:, ::7] += c["q_diag"]
-    p_sym = w.reshape(state.ekf_cov.shape)
-
-    odom = new2[0].reshape(shape + (3,))
-    uniform = c["uniform"]
-    if uniform == 0:
-        estimate = true_pose.copy()
-    elif uniform == 1:
-        estimate = odom
-    elif uniform == 2:
-        estimate = new2[1].reshape(shape + (3,))
-    else:
-        both = np.swapaxes(new2, 0, 1).reshape(shape + (2, 3))
-        estimate = np.concatenate((true_pose[..., None, :], both), axis=-2)[:, c["robots"], c["src_index"]]
-    vel_est = zp[:, 0:2].reshape(shape + (2,))
-    return EstimatorState(
-        odom_pose=odom,
-        ekf_mean=xn.reshape(shape + (K_STATE,)),
-        ekf_cov=p_sym,
-        gyro_bias=bias.reshape(shape),
-        wheel_scale=state.wheel_scale,
-        track_scale=state.track_scale,
-        estimate=estimate,
-        velocity_estimate=np.where(c["gt"], u, vel_est) if c["any_gt"] else vel_est,
-        imu=imu.reshape(shape + (3,)),
-        wheel_map=state.wheel_map,
+def _raise_shape_error(
+    params: OdometryParams, state: EstimatorState, prev_true_velocity: object, true_pose: object
+) -> None:
+    """Raise the ConfigError that explains why the step kernel rejected its arguments."""
+    bn = state.gyro_bias.shape
+    for name, value, want in (
+        ("prev_true_velocity", prev_true_velocity, bn + (2,)),
+        ("true_pose", true_pose, bn + (3,)),
+    ):
+        got = np.shape(value)
+        if got != want:
+            raise ConfigError(f"step_estimator.{name}: shape {got}, expected {want}")
+    n = params.n_robots
+    tails = {"odom_pose": (3,), "ekf_mean": (K_STATE,), "ekf_cov": (K_STATE, K_STATE), "wheel_map": (2, 2)}
+    for name, tail in tails.items():
+        got = getattr(state, name).shape
+        if len(bn) != 2 or bn[1] != n or got != bn + tail:
+            raise ConfigError(f"step_estimator.state.{name}: shape {got}, expected (B, {n}) + {tail}")
+    raise ConfigError(
+        "step_estimator: true_velocity, prev_true_velocity, true_pose and the state fields must be real-valued "
+        "NumPy arrays"
     )

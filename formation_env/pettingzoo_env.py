@@ -233,16 +233,15 @@ class FormationParallelEnv(ParallelEnv):
             raise UnknownAgentError(f"unknown agent {agent!r}; agents: {self.possible_agents}")
 
     def _observations(self) -> dict[str, np.ndarray]:
-        obs = build_observations(self.params, self._world, self.layout)[0]
-        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+        return dict(zip(self.possible_agents, build_observations(self.params, self._world, self.layout)[0]))
 
     def _infos(self, terms: np.ndarray | None) -> dict[str, dict]:
         """Per agent: ``packet``, ``privileged`` (true pose), ``step_metrics`` and, after a step,
         ``reward_terms`` (terms: the (7, 1, N) array of :func:`rewards.compute_reward_array`)."""
         w = self._world
         packets = build_packets(self.params, w, 0)
-        current = {k: float(v[0]) for k, v in metrics.step_metrics(self.params, w).items()}
-        true_pose = w.pose[0].copy()
+        current = metrics.world_step_metrics(self.params, w, 0)
+        true_pose = list(w.pose[0].copy())
         per_agent = terms[:, 0, :].T.tolist() if terms is not None else None
         infos = {}
         for i, a in enumerate(self.possible_agents):

@@ -23,23 +23,31 @@ index order; transducers that did not fire keep their previous reading. Step 0 i
 Randomness: every call of :func:`sense` draws exactly ``standard_normal((B, N, S))`` then
 ``random((B, N, S))`` from the given generator, whatever the configuration and the data.
 
-Precision: ray casting runs in float64 for small batches and, with ``precision="auto"``, in
-float32 from about 1.3e5 ray-shape pairs on (B = 4096 x 3 robots x 8 sonars); readings then
-differ from the float64 ones by ~1e-6 m (set ``precision="float64"`` to avoid it). Results never
-depend on the thread count.
+Implementation: :func:`sense` is one call of the compiled kernel
+:func:`formation_env.kernels.rays.sense_kernel` (transducer poses, cone casting, noise, dropout,
+firing schedule and padding, for every batch size); the packed per-configuration arrays are cached
+on :class:`SonarParams` and the packed obstacles on the Scene.
+
+Precision: ``precision="auto"`` (the default) and ``"float64"`` cast in float64; ``"float32"``
+makes the kernel run its intersection arithmetic in float32 (readings differ by ~1e-6 m). float32
+was measured slower than float64 in the compiled kernel (fujimori2018_large_obstacle, B = 4096,
+one core), so "auto" no longer switches to it. Results never depend on the thread count.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from formation_env.errors import ConfigError
-from formation_env.geometry import Scene, _check_boxes, _trace, cast_ray_reference
+from formation_env.geometry import Scene, _check_boxes, cast_ray_reference
+from formation_env.kernels import checks
+from formation_env.kernels import rays as _rays
 
-__all__ = ["SonarParams", "SonarReading", "fired_mask", "ray_offsets", "sense", "sense_reference_loop"]
+__all__ = ["SonarParams", "SonarReading", "fired_mask", "ray_offsets", "sense", "sense_checked", "sense_reference_loop"]
 
 _NOISE_MODELS = ("none", "proportional", "cubic")
 _FIRING_MODES = ("all", "sequential")
@@ -86,7 +94,7 @@ class SonarParams:
         dropout_critical_angle: [rad] incidence angle from the normal beyond which dropout may happen.
         firing_mode: "all" | "sequential".
         fire_interval: [s] per transducer in sequential mode.
-        precision: ray-casting precision, "auto" (float32 for large batches), "float32", "float64".
+        precision: ray-casting precision, "auto" (= "float64", see the module doc), "float32", "float64".
     """
 
     mount_xy: np.ndarray
@@ -179,17 +187,41 @@ class SonarParams:
 
     @cached_property
     def _derived(self) -> dict[str, np.ndarray]:
-        off = ray_offsets(self)
-        rank = np.cumsum(self.valid, axis=1) - 1
+        """Firing-schedule data: rank of each transducer among its robot's valid ones, and their count."""
         return {
-            "mount": self.mount_xy[..., 0] + 1j * self.mount_xy[..., 1],
-            "mount_rot": np.exp(1j * self.mount_angle),
-            "ray_rot": np.exp(1j * off),
-            "rank": rank, "count": np.maximum(self.valid.sum(axis=1), 1)[None, :, None],
-            "rmin": self.range_min[:, None], "rmax": self.range_max[:, None],
-            "cos_crit": np.cos(self.dropout_critical_angle),
-            "padded": bool(np.any(~self.valid)),
+            "rank": np.cumsum(self.valid, axis=1) - 1,
+            "count": np.maximum(self.valid.sum(axis=1), 1)[None, :, None],
         }
+
+    @cached_property
+    def _kernel_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Packed arrays of :func:`formation_env.kernels.rays.sense_kernel`: (sensor, ray_rot, consts).
+
+        sensor (N, S, 9): mount x, y [m], cos, sin of the mounting angle, range_min, range_max [m],
+        valid, firing rank, valid count; ray_rot (Rr, 2): cos, sin of the cone's ray offsets;
+        consts (8,): noise model code, sigma_min, sigma_rel, cubic_coeff, dropout_probability,
+        cos(dropout_critical_angle), firing mode (1 = sequential), schedule tolerance.
+        """
+        n, s = self.valid.shape
+        d = self._derived
+        sensor = np.empty((n, s, 9))
+        sensor[..., :2] = self.mount_xy
+        sensor[..., 2] = np.cos(self.mount_angle)
+        sensor[..., 3] = np.sin(self.mount_angle)
+        sensor[..., 4] = self.range_min[:, None]
+        sensor[..., 5] = self.range_max[:, None]
+        sensor[..., 6] = self.valid
+        sensor[..., 7] = d["rank"]
+        sensor[..., 8] = d["count"][0]
+        off = ray_offsets(self)
+        ray_rot = np.stack([np.cos(off), np.sin(off)], axis=-1)
+        model = {"none": _rays.NOISE_NONE, "proportional": _rays.NOISE_PROPORTIONAL, "cubic": _rays.NOISE_CUBIC}
+        consts = np.array([model[self.noise_model], self.sigma_min, self.sigma_rel, self.cubic_coeff,
+                           self.dropout_probability, np.cos(self.dropout_critical_angle),
+                           float(self.firing_mode == "sequential"), _SCHEDULE_EPS])
+        if self.precision == "float32":
+            ray_rot = ray_rot.astype(np.float32)
+        return sensor, ray_rot, consts  # writable: numba's dispatcher types read-only arrays on a slower path
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,12 +250,19 @@ def ray_offsets(params: SonarParams) -> np.ndarray:
 
 
 def _check_steps(step_index: np.ndarray, dt: float) -> np.ndarray:
+    """(B,) int64 C-contiguous step indices (no copy when they already are); checks dt too."""
     steps = np.asarray(step_index)
     if steps.ndim != 1 or steps.dtype.kind not in "iu":
         raise ConfigError(f"step_index={step_index!r}: must be a (B,) integer array")
-    if steps.size and steps.min() < 0:
+    if steps.dtype != np.int64 or not steps.flags.c_contiguous:
+        steps = np.ascontiguousarray(steps, dtype=np.int64)
+    if checks.min_int(steps) < 0:
         raise ConfigError(f"step_index={step_index!r}: must be >= 0")
-    if not (dt > 0 and np.isfinite(dt)):
+    try:
+        ok = dt > 0 and math.isfinite(dt)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise ConfigError(f"dt={dt!r}: must be finite and > 0")
     return steps
 
@@ -255,23 +294,27 @@ def fired_mask(params: SonarParams, step_index: np.ndarray, dt: float) -> np.nda
 
 
 def _check_inputs(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scene,
-                  previous: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    poses = np.asarray(poses, dtype=np.float64)
+                  previous: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """poses (B, N, 3), boxes (B, N, 5) and previous (B, N, S) as float64 C-contiguous arrays (no copies
+    when they already are), checked against params and the scene."""
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
     n, s = params.valid.shape
-    if poses.ndim != 3 or poses.shape[1:] != (n, 3):
+    if poses.ndim != 3 or poses.shape[1] != n or poses.shape[2] != 3:
         raise ConfigError(f"poses: array of shape {poses.shape}: must have shape (B, {n}, 3)")
     b = poses.shape[0]
     if scene.batch != b:
         raise ConfigError(f"scene.batch={scene.batch}: must equal the poses' batch size {b}")
     boxes = _check_boxes(boxes, b, n)
-    if previous is not None and np.shape(previous) != (b, n, s):
-        raise ConfigError(f"previous: array of shape {np.shape(previous)}: must have shape {(b, n, s)}")
-    return poses, boxes
+    if previous is not None:
+        if np.shape(previous) != (b, n, s):
+            raise ConfigError(f"previous: array of shape {np.shape(previous)}: must have shape {(b, n, s)}")
+        previous = np.ascontiguousarray(previous, dtype=np.float64)
+    return poses, boxes, previous
 
 
 def sense(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scene, step_index: np.ndarray,
           dt: float, rng: np.random.Generator, previous: np.ndarray | None) -> SonarReading:
-    """Simulate one sonar update of every robot in every world (vectorised).
+    """Simulate one sonar update of every robot in every world (one compiled kernel call).
 
     Args:
         params: sonar configuration of the N robots.
@@ -286,40 +329,47 @@ def sense(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scen
             earlier reading (those transducers report range_max).
 
     Returns:
-        :class:`SonarReading`.
+        :class:`SonarReading`; ``fired`` equals :func:`fired_mask`.
     """
-    poses, boxes = _check_inputs(params, poses, boxes, scene, previous)
-    fired = fired_mask(params, step_index, dt)
-    if fired.shape[0] != poses.shape[0]:
+    poses, boxes, previous = _check_inputs(params, poses, boxes, scene, previous)
+    steps = np.asarray(step_index)
+    if (steps.ndim != 1 or steps.dtype != np.int64 or not steps.flags.c_contiguous
+            or not (isinstance(dt, float) and dt > 0 and math.isfinite(dt))):
+        steps = _check_steps(steps, dt)  # else the kernel checks that the int64 steps are >= 0
+    if steps.shape[0] != poses.shape[0]:
         raise ConfigError(f"step_index: shape {np.shape(step_index)}: must have shape ({poses.shape[0]},)")
-    d = params._derived
-    shape = fired.shape
-    z = rng.standard_normal(shape)
-    u = rng.random(shape)
-    rot = np.exp(1j * poses[..., 2:3])  # (B, N, 1)
-    o = (poses[..., 0:1] + 1j * poses[..., 1:2]) + rot * d["mount"]  # transducer positions (B, N, S)
-    bore = rot * d["mount_rot"]  # boresight directions (B, N, S); the cone's rays are ray_rot * bore
-    dropout = params.dropout_probability > 0.0
-    t, cos_inc, _ = _trace(o, bore, d["ray_rot"], None, scene, boxes, True, dropout, params.precision)
-    rmin, rmax = d["rmin"], d["rmax"]
-    echo = t <= rmax  # else no echo: range_max
-    r = np.minimum(t, rmax)
-    true_ranges = np.maximum(r, rmin)
-    if params.noise_model == "proportional":
-        r = r + np.maximum(params.sigma_rel * r, params.sigma_min) * z
-    elif params.noise_model == "cubic":
-        r = r + np.sqrt(params.cubic_coeff * r * r * r) * z
-    if dropout:
-        echo &= (cos_inc >= d["cos_crit"]) | (u >= params.dropout_probability)
-    reading = np.where(echo, np.minimum(np.maximum(r, rmin), rmax), rmax)
-    if params.firing_mode == "all":
-        ranges = reading  # every valid transducer fired
-    else:
-        ranges = np.where(fired, reading, rmax if previous is None else np.asarray(previous, dtype=np.float64))
-    if d["padded"]:
-        ranges = np.where(params.valid, ranges, rmax)
-        true_ranges = np.where(params.valid, true_ranges, rmax)
+    ranges, fired, true_ranges = sense_checked(params, poses, boxes, scene, steps, float(dt), rng, previous)
     return SonarReading(ranges, fired, true_ranges)
+
+
+def sense_checked(params: SonarParams, poses: np.ndarray, boxes: np.ndarray, scene: Scene, step_index: np.ndarray,
+                  dt: float, rng: np.random.Generator,
+                  previous: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`sense` for arguments that are already known to be valid (the core's hot path).
+
+    The caller guarantees what :func:`sense` checks: float64 C-contiguous ``poses`` (B, N, 3),
+    ``boxes`` (B, N, 5) and ``previous`` (B, N, S) or None, int64 C-contiguous ``step_index`` (B,),
+    ``scene.batch == B`` and a finite ``dt > 0`` [s]. Same draws and results as :func:`sense`;
+    returns (ranges, fired, true_ranges) instead of a :class:`SonarReading`.
+    """
+    b = poses.shape[0]
+    n, s = params.valid.shape
+    z = rng.standard_normal((b, n, s))
+    u = rng.random((b, n, s))
+    ranges = np.empty((b, n, s))
+    fired = np.empty((b, n, s), dtype=bool)
+    true_ranges = np.empty((b, n, s))
+    sensor, ray_rot, consts = params._kernel_args
+    if params.precision == "float32":
+        low = _rays.sense_kernel(poses.astype(np.float32), boxes.astype(np.float32), *scene._rays32, ray_rot,
+                                 sensor, consts, step_index, dt / params.fire_interval, z, u, previous, ranges, fired,
+                                 true_ranges)
+    else:
+        low = _rays.sense_kernel(poses, boxes, *scene._rays64, ray_rot, sensor, consts, step_index,
+                                 dt / params.fire_interval, z, u, previous, ranges, fired, true_ranges)
+    if low < 0:
+        raise ConfigError(f"step_index={step_index!r}: must be >= 0")
+    return ranges, fired, true_ranges
 
 
 def _fires_reference(valid_row: np.ndarray, step: int, dt: float, interval: float) -> list[bool]:
@@ -350,7 +400,7 @@ def sense_reference_loop(params: SonarParams, poses: np.ndarray, boxes: np.ndarr
     Loops over worlds, robots, transducers, rays and shapes using
     :func:`formation_env.geometry.cast_ray_reference`. Slow; for tests only.
     """
-    poses, boxes = _check_inputs(params, poses, boxes, scene, previous)
+    poses, boxes, previous = _check_inputs(params, poses, boxes, scene, previous)
     steps = _check_steps(step_index, dt)
     b_count, n_count, s_count = poses.shape[0], params.n_robots, params.n_sensors
     shape = (b_count, n_count, s_count)

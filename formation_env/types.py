@@ -11,6 +11,7 @@ no ground truth: privileged, clearly labelled ground truth is given separately i
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from dataclasses import fields as fields_of
 from typing import Any
@@ -63,6 +64,12 @@ class LeaderBroadcast:
     velocity: np.ndarray
     command: np.ndarray
     reference: TrajectoryState | None
+
+    @classmethod
+    def trusted(cls, **fields: Any) -> LeaderBroadcast:
+        """Build a broadcast from already-validated values without the frozen dataclass ``__init__``
+        (one per follower per step); equals ``LeaderBroadcast(**fields)``."""
+        return _trusted(cls, _NO_CONSTANTS, fields)
 
 
 @dataclass(frozen=True)
@@ -134,16 +141,66 @@ class SensorPacket:
         """Build a packet from already-validated values without the per-field cost of the frozen
         dataclass ``__init__`` (the env builds one packet per robot per step). ``constants`` and
         ``fields`` together must give every field; the result equals ``SensorPacket(**both)``."""
+        return _trusted(cls, constants, fields)
+
+    @classmethod
+    def deferred(cls, constants: dict[str, Any], source: Callable[[], dict[str, Any]]) -> SensorPacket:
+        """A packet whose per-step fields are filled in by ``source()`` on the first access to any
+        of them (the env builds one packet per robot per step; most learning loops never read them).
+
+        ``source`` must return the fields that ``constants`` lacks, computed from data that does not
+        change afterwards (the env passes an immutable world state), so the packet reads the same
+        whenever it is first looked at. Attribute access, ``==``, ``repr``, :func:`dataclasses.asdict`,
+        copying and pickling all see the complete packet.
+        """
         packet = object.__new__(cls)
         packet.__dict__.update(constants)
-        packet.__dict__.update(fields)
-        if len(packet.__dict__) != _N_PACKET_FIELDS:
-            missing = sorted(f.name for f in fields_of(cls) if f.name not in packet.__dict__)
-            raise TypeError(f"SensorPacket.trusted: missing or unknown fields {missing or sorted(packet.__dict__)}")
+        packet.__dict__[_DEFERRED] = source
         return packet
 
+    def __getattr__(self, name: str) -> Any:
+        # called only for names missing from __dict__: the per-step fields of a deferred packet
+        if name.startswith("__") or _DEFERRED not in self.__dict__:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        self._complete()
+        return object.__getattribute__(self, name)
 
-_N_PACKET_FIELDS = len(fields_of(SensorPacket))
+    def _complete(self) -> None:
+        """Fill in the per-step fields of a deferred packet (no-op for a complete one)."""
+        d = self.__dict__
+        source = d.get(_DEFERRED)
+        if source is None:
+            return
+        fields = source()
+        del d[_DEFERRED]
+        d.update(fields)
+        if len(d) != len(_FIELD_NAMES[SensorPacket]):
+            missing = sorted(n for n in _FIELD_NAMES[SensorPacket] if n not in d)
+            raise TypeError(f"SensorPacket.deferred: missing or unknown fields {missing or sorted(d)}")
+
+    def __getstate__(self) -> dict[str, Any]:
+        self._complete()
+        return dict(self.__dict__)
+
+
+_DEFERRED = "_deferred_fields"
+
+
+def _trusted(cls: type, constants: dict[str, Any], fields: dict[str, Any]) -> Any:
+    """An instance of the frozen dataclass ``cls`` with the given field values, built without its
+    ``__init__``; raises TypeError unless ``constants`` and ``fields`` give exactly every field."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(constants)
+    obj.__dict__.update(fields)
+    names = _FIELD_NAMES[cls]
+    if len(obj.__dict__) != len(names):
+        missing = sorted(n for n in names if n not in obj.__dict__)
+        raise TypeError(f"{cls.__name__}.trusted: missing or unknown fields {missing or sorted(obj.__dict__)}")
+    return obj
+
+
+_NO_CONSTANTS: dict[str, Any] = {}
+_FIELD_NAMES = {cls: tuple(f.name for f in fields_of(cls)) for cls in (LeaderBroadcast, SensorPacket)}
 
 
 @dataclass(frozen=True)

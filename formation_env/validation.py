@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.errors import InvalidActionError, UnknownAgentError
+from formation_env.kernels import checks
 
 
 def validate_seed(seed: Any) -> int | None:
@@ -55,6 +56,6 @@ def fill_actions(actions: Mapping[str, Any], index: Mapping[str, int], live: Seq
         missing = [a for a in live if a not in actions]
         if missing:
             raise InvalidActionError(f"actions are missing for live agent(s) {missing}")
-    if not np.isfinite(out).all():
+    if not checks.all_finite(out):
         for agent, action in actions.items():
             validate_action(agent, action)

@@ -601,8 +601,10 @@ def step_world(params: WorldParams, state: WorldState, actions: np.ndarray, rng:
                    params.body, dt, command, pose, boxes)
     step = state.step + 1
     estimator = odometry.step_estimator(params.odometry, state.estimator, command, state.command, pose, dt, rng)
-    clear = geometry.clearances(boxes, state.scene)
-    reading = sonar.sense(params.sonar, pose, boxes, state.scene, step, dt, rng, state.sonar_ranges)
+    # the arrays are built here with the shapes and dtypes the checks of clearances/sense require
+    obstacle_gap, robot_gap, obstacle_hit, robot_hit = geometry.clearances_checked(boxes, state.scene)
+    ranges, fired, true_ranges = sonar.sense_checked(params.sonar, pose, boxes, state.scene, step, dt, rng,
+                                                     state.sonar_ranges)
 
     pair_error, sq_error_sum, max_error = np.empty((3, batch, n, n))
     contact = np.empty(state.contact.shape, dtype=bool)
@@ -611,8 +613,8 @@ def step_world(params: WorldParams, state: WorldState, actions: np.ndarray, rng:
     min_clearance, goal_distance, goal_time = np.empty((3, batch))
     goal_reached, terminated, truncated = np.empty((3, batch), dtype=bool)
     bookkeeping.bookkeep(
-        step, pose, state.nominal, state.sq_error_sum, state.max_error, clear.obstacle, clear.robots,
-        clear.obstacle_collision, clear.robot_collision, state.contact, state.collisions,
+        step, pose, state.nominal, state.sq_error_sum, state.max_error, obstacle_gap, robot_gap,
+        obstacle_hit, robot_hit, state.contact, state.collisions,
         state.robot_collision_events, state.obstacle_collision_events, state.min_clearance, state.goal,
         state.goal_distance, state.goal_time, state.goal_reached, dt, params.config.task.goal_tolerance,
         params.end_rules, pair_error, sq_error_sum, max_error, contact, collisions, new_collisions, robot_events,
@@ -627,9 +629,9 @@ def step_world(params: WorldParams, state: WorldState, actions: np.ndarray, rng:
         pose=pose,
         command=command,
         estimator=estimator,
-        sonar_ranges=reading.ranges,
-        sonar_fired=reading.fired,
-        sonar_true=reading.true_ranges,
+        sonar_ranges=ranges,
+        sonar_fired=fired,
+        sonar_true=true_ranges,
         scene=state.scene,
         goal=state.goal,
         leader=state.leader,

@@ -1,6 +1,9 @@
 """PettingZoo conformance and our own contract checks over every packaged scenario."""
 
+import copy
+import dataclasses
 import functools
+import pickle
 import types
 import warnings
 
@@ -207,6 +210,45 @@ def test_packet_in_infos_matches_observation():
     b = infos["follower_2"]["packet"].leader_broadcast
     assert b.agent == "leader_0" and b.reference is not None
     assert infos["leader_0"]["packet"].reference is not None
+
+
+def _packet_values(packet: formation_env.SensorPacket) -> dict:
+    return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(packet).items()}
+
+
+def test_deferred_packets_read_the_state_of_their_step():
+    """Packets are filled in on first access: one read steps later equals one read at once, and
+    copies, pickles, ==, repr and asdict all see the complete packet."""
+    env = formation_env.parallel_env("recker2020_lissajous6")
+    _, infos = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    early = infos["follower_2"]["packet"]
+    now = _packet_values(env.packets()["follower_2"])  # read at once
+    for _ in range(5):
+        _, _, _, _, infos = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
+    later = _packet_values(early)  # first read five steps later
+    assert later.keys() == now.keys() and len(now) == len(dataclasses.fields(formation_env.SensorPacket))
+    for key in now:
+        if isinstance(now[key], np.ndarray):
+            np.testing.assert_array_equal(later[key], now[key], err_msg=key)
+        elif key != "leader_broadcast" and key != "reference":
+            assert later[key] == now[key], key
+    np.testing.assert_array_equal(early.leader_broadcast.pose, now["leader_broadcast"]["pose"])
+    assert early.time == 0.0 and infos["follower_2"]["packet"].time == pytest.approx(5 * env.params.dt)
+    # copies and pickles of a packet nobody has read yet are complete packets
+    fresh = infos["follower_1"]["packet"]
+    for clone in (copy.copy(fresh), copy.deepcopy(fresh), pickle.loads(pickle.dumps(fresh))):
+        np.testing.assert_array_equal(clone.sonar_ranges, infos["follower_1"]["packet"].sonar_ranges)
+        assert clone.leader == "follower_0" or clone.leader == "leader_0"
+    assert "sonar_ranges=" in repr(infos["follower_0"]["packet"])
+    with pytest.raises(AttributeError, match="no attribute 'not_a_field'"):
+        infos["leader_0"]["packet"].not_a_field  # noqa: B018
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        infos["leader_0"]["packet"].time = 1.0  # type: ignore[misc]
+    # changing a packet's arrays does not change the world state
+    p = env.packets()["leader_0"]
+    p.pose_estimate[:] = 99.0
+    assert not np.any(env.world.estimator.estimate[0, 0] == 99.0)
 
 
 def test_formation_change_updates_nominal_distances():

@@ -21,6 +21,7 @@ from formation_env.geometry import (
     point_ellipse_distance,
     points_clearance,
 )
+from formation_env.kernels import rays
 
 
 def make_scene(circles=(), ellipses=(), polygons=(), segments=(), batch: int = 1) -> Scene:
@@ -303,12 +304,17 @@ def reference_rays(origins, angles, max_range, scene, boxes, include_robots=True
     return out
 
 
-@pytest.mark.parametrize("kernel", ["small", "large"])
+@pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_cast_rays_equals_reference_loop(seed: int, kernel: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    if kernel == "large":  # the chunked large-batch kernel, used from ~3e4 ray-shape pairs on
-        monkeypatch.setattr(G, "_SOA_MIN_PAIRS", 0)
-        monkeypatch.setattr(G, "_SOA_CHUNK_ELEMENTS", 2000)
+def test_cast_rays_equals_reference_loop(seed: int, threads: int) -> None:
+    G.set_num_threads(threads)  # the serial and the parallel build of the kernel
+    try:
+        _check_cast_rays_against_reference(seed)
+    finally:
+        G.set_num_threads(None)
+
+
+def _check_cast_rays_against_reference(seed: int) -> None:
     rng = np.random.default_rng(seed)
     scene, poses, boxes = random_world(rng)
     origins = poses[:, :, None, :2] + rng.normal(0, 0.1, (3, 3, 40, 2))
@@ -337,29 +343,103 @@ def test_cast_rays_equals_reference_loop(seed: int, kernel: str, monkeypatch: py
     np.testing.assert_allclose(h32.distance[both], ref[0][both], rtol=0, atol=1e-4)
 
 
-def test_chunked_and_threaded_path_equals_single_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_batch_rows_and_thread_count_do_not_change_results() -> None:
+    """A batch of 64 worlds == each world cast alone (B = 1) == the same batch on 2 threads, bit for bit."""
     rng = np.random.default_rng(7)
-    scene, poses, boxes = random_world(rng, batch=6)
-    origins = poses[:, :, None, :2] + rng.normal(0, 0.1, (3 * 2, 3, 16, 2))
-    angles = rng.uniform(-np.pi, np.pi, (6, 3, 16))
+    batch = 64
+    scene, poses, boxes = random_world(rng, batch=batch)
+    origins = poses[:, :, None, :2] + rng.normal(0, 0.1, (batch, 3, 16, 2))
+    angles = rng.uniform(-np.pi, np.pi, (batch, 3, 16))
     max_range = np.full(3, 6.0)
-    small = cast_rays(origins, angles, max_range, scene, boxes, precision="float64")
-    monkeypatch.setattr(G, "_SOA_MIN_PAIRS", 0)  # large-batch kernel in one chunk ...
-    single = cast_rays(origins, angles, max_range, scene, boxes, precision="float64")
-    np.testing.assert_allclose(single.distance, small.distance, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(single.hit_robot, small.hit_robot)
-    monkeypatch.setattr(G, "_SOA_CHUNK_ELEMENTS", 1)  # ... and with one world per chunk
-    for threads in (1, 2):
-        G.set_num_threads(threads)
-        try:
-            chunked = cast_rays(origins, angles, max_range, scene, boxes, precision="float64")
-        finally:
-            G.set_num_threads(None)
-        np.testing.assert_array_equal(chunked.distance, single.distance)
-        np.testing.assert_array_equal(chunked.cos_incidence, single.cos_incidence)
-        np.testing.assert_array_equal(chunked.hit_robot, single.hit_robot)
+    whole = cast_rays(origins, angles, max_range, scene, boxes)
+    assert np.isfinite(whole.distance).mean() > 0.5 and np.any(whole.hit_robot >= 0)
+    for i in (0, 17, 63):
+        one = Scene(scene.circles[i:i + 1], scene.ellipses[i:i + 1], scene.polygons[i:i + 1],
+                    scene.segments[i:i + 1])
+        row = cast_rays(origins[i:i + 1], angles[i:i + 1], max_range, one, boxes[i:i + 1])
+        np.testing.assert_array_equal(row.distance[0], whole.distance[i])
+        np.testing.assert_array_equal(row.cos_incidence[0], whole.cos_incidence[i])
+        np.testing.assert_array_equal(row.hit_robot[0], whole.hit_robot[i])
+    G.set_num_threads(2)
+    try:
+        threaded = cast_rays(origins, angles, max_range, scene, boxes)
+    finally:
+        G.set_num_threads(None)
+    np.testing.assert_array_equal(threaded.distance, whole.distance)
+    np.testing.assert_array_equal(threaded.cos_incidence, whole.cos_incidence)
+    np.testing.assert_array_equal(threaded.hit_robot, whole.hit_robot)
     with pytest.raises(ConfigError, match="num_threads"):
         G.set_num_threads(0)
+
+
+def cone_cast(origins: np.ndarray, bore: np.ndarray, ray_rot: np.ndarray, max_range: np.ndarray | None,
+              scene: Scene, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rr rays per origin (complex interface) through the ray kernel, as a sonar cone casts them.
+
+    origins (B, N, G) complex x + iy; bore (B, N, G) complex unit directions; ray_rot (Rr,) unit
+    complex rotations (ray k of an origin points along ray_rot[k] * bore). Returns the nearest
+    distance over the Rr rays (inf: no hit within max_range[n]; None: no limit), |cos incidence|
+    of the winning ray and the robot it hit (-1: none), each (B, N, G).
+    """
+    def xy(z: np.ndarray) -> np.ndarray:
+        z = np.ascontiguousarray(z, dtype=np.complex128)
+        return z.view(np.float64).reshape(z.shape + (2,))
+
+    b, n, g = bore.shape
+    limit = np.full(n, np.inf) if max_range is None else np.ascontiguousarray(max_range, dtype=np.float64)
+    dist, cos_inc = np.empty((b, n, g)), np.empty((b, n, g))
+    robot = np.empty((b, n, g), dtype=np.int64)
+    rays.cast_kernel(xy(origins), xy(bore), xy(ray_rot), limit, *scene._rays64, np.ascontiguousarray(boxes), True,
+                     dist, cos_inc, robot)
+    return dist, cos_inc, robot
+
+
+@pytest.mark.parametrize("offsets_deg", [[-15.0, -7.5, 0.0, 7.5, 15.0], [0.0, 0.0, 0.0], [40.0, -170.0, 5.0, 95.0],
+                                         [-89.0, 89.0]])
+def test_shared_origin_rays_equal_nearest_single_ray(offsets_deg: list[float]) -> None:
+    """The ray kernel with Rr rays per origin (sonar cones, with or without the wedge skip test) == the
+    nearest of the Rr single-ray casts; its incidence and robot are those of the first ray at that distance."""
+    rng = np.random.default_rng(11)
+    scene, poses, boxes = random_world(rng, batch=4)
+    g = 12
+    xy = poses[:, :, None, :2] + rng.normal(0, 0.3, (4, 3, g, 2))
+    xy[:, :, 0] = boxes[:, [1, 2, 0], :2]  # inside another robot
+    heading = rng.uniform(-np.pi, np.pi, (4, 3, g))
+    off = np.deg2rad(offsets_deg)
+    max_range = np.array([2.0, 4.0, 30.0])
+    dist, cos_inc, robot = cone_cast(xy[..., 0] + 1j * xy[..., 1], np.exp(1j * heading), np.exp(1j * off), max_range,
+                                     scene, boxes)
+    # single rays along the same directions rot * bore (NumPy's complex product may round differently)
+    singles = [cone_cast(xy[..., 0] + 1j * xy[..., 1], np.exp(1j * heading) * np.exp(1j * o), np.ones(1), max_range,
+                         scene, boxes) for o in off]
+    d = np.stack([h[0] for h in singles])
+    first = np.argmin(d, axis=0)  # the lowest ray index among the nearest
+    pick = np.take_along_axis
+    assert np.isfinite(dist).sum() > 50 and np.any(dist == 0.0) and np.any(robot >= 0)
+    np.testing.assert_allclose(dist, d.min(axis=0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(cos_inc, pick(np.stack([h[1] for h in singles]), first[None], 0)[0], atol=1e-9)
+    np.testing.assert_array_equal(robot, pick(np.stack([h[2] for h in singles]), first[None], 0)[0])
+    # and the single-ray interface agrees with cast_rays to rounding (directions from angles there)
+    h0 = cast_rays(xy, heading + off[0], max_range, scene, boxes)
+    both = np.isfinite(h0.distance) & np.isfinite(d[0])
+    assert both.mean() > 0.3
+    np.testing.assert_allclose(h0.distance[both], d[0][both], rtol=0, atol=1e-9)
+    no_limit, _, _ = cone_cast(xy[..., 0] + 1j * xy[..., 1], np.exp(1j * heading), np.exp(1j * off), None, scene,
+                               boxes)
+    np.testing.assert_array_equal(no_limit[np.isfinite(dist)], dist[np.isfinite(dist)])
+
+
+def test_ray_inside_several_solids_reports_the_first_type() -> None:
+    """Ties at distance 0 go to the first shape type (circle before the other robot's box)."""
+    boxes = np.array([[[0.0, 0.0, 0.0, 0.25, 0.2], [5.0, 0.0, 0.0, 0.25, 0.2]]])
+    origins = np.array([[[[0.1, 0.0]], [[0.0, 0.0]]]])  # both start inside box 0 and inside the circle
+    scene = make_scene(circles=[[0.05, 0.0, 0.2]])
+    hits = cast_rays(origins, np.zeros((1, 2, 1)), np.array([10.0, 10.0]), scene, boxes)
+    assert hits.distance[0, 1, 0] == 0.0 and hits.hit_robot[0, 1, 0] == -1 and hits.cos_incidence[0, 1, 0] == 1.0
+    assert hits.distance[0, 0, 0] == 0.0 and hits.hit_robot[0, 0, 0] == -1  # its own box is never hit
+    alone = cast_rays(origins, np.zeros((1, 2, 1)), np.array([10.0, 10.0]), Scene.empty(1), boxes)
+    assert alone.distance[0, 1, 0] == 0.0 and alone.hit_robot[0, 1, 0] == 0
+    assert alone.distance[0, 0, 0] == pytest.approx(4.65, abs=1e-12) and alone.hit_robot[0, 0, 0] == 1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -471,12 +551,7 @@ def _polygon_distance_reference(pa: np.ndarray, pb: np.ndarray) -> float:
     return min(vertex_edge(pa, pb), vertex_edge(pb, pa))
 
 
-@pytest.mark.parametrize("corner_method", ["polygon", "newton", "broad"])
-def test_clearances_equal_reference_on_random_worlds(corner_method: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    if corner_method != "polygon":  # the large-batch method for box-corner-to-ellipse distances
-        monkeypatch.setattr(G, "_ELLIPSE_POLYGON_MAX_CORNERS", 0)
-    if corner_method == "broad":  # the large-batch broad phase and vertex box-box distances
-        monkeypatch.setattr(G, "_BROAD_MIN_BOXES", 0)
+def test_clearances_equal_reference_on_random_worlds() -> None:
     rng = np.random.default_rng(11)
     scene, poses, boxes = random_world(rng, batch=3, n=4)
     cl = clearances(boxes, scene)
@@ -496,11 +571,8 @@ def test_clearances_equal_reference_on_random_worlds(corner_method: str, monkeyp
                 ref = min(ref, _polygon_distance_reference(corners[w, i], poly))
             for x0, y0, x1, y1 in scene.segments[w]:
                 ref = min(ref, _polygon_distance_reference(corners[w, i], np.array([[x0, y0], [x1, y1]])))
-            if corner_method != "polygon":
-                assert cl.obstacle[w, i] == pytest.approx(ref, abs=1e-6)
-            else:  # circumscribed 128-gon: never above the truth, low by at most 3.0e-4 * max(a, b)
-                tol = 3.0e-4 * scene.ellipses[w, :, 2:4].max()
-                assert ref - tol - 1e-9 <= cl.obstacle[w, i] <= ref + 1e-6
+            # the circumscribed 6000-gon reference is low by at most 1.4e-7 * max(a, b)
+            assert cl.obstacle[w, i] == pytest.approx(ref, abs=1e-6)
             assert cl.obstacle_collision[w, i] == (ref == 0.0)
             for j in range(4):
                 if i == j:
@@ -529,59 +601,58 @@ def test_points_clearance_known_values() -> None:
         points_clearance(np.zeros((1, 2)), 0.0, s)
 
 
-def _clearances_full_path(boxes: np.ndarray, scene: Scene, monkeypatch: pytest.MonkeyPatch):
-    """clearances() without the broad phase (every pair exact, SAT box-box), in one chunk."""
-    with monkeypatch.context() as m:
-        m.setattr(G, "_BROAD_MIN_BOXES", 10**9)
-        m.setattr(G, "_CLEARANCE_CHUNK", 1 << 40)
-        return clearances(boxes, scene)
+def _world(scene: Scene, w: int) -> Scene:
+    return Scene(scene.circles[w:w + 1], scene.ellipses[w:w + 1], scene.polygons[w:w + 1], scene.segments[w:w + 1])
 
 
 @pytest.mark.parametrize("seed", [3, 4])
-def test_broad_phase_equals_full_path_on_large_batch(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    # 60 worlds x 4 robots: the broad phase (gathered exact distances) and the vertex box-box route run
-    monkeypatch.setattr(G, "_ELLIPSE_POLYGON_MAX_CORNERS", 0)  # the same (Newton) corners on both sides
+def test_one_world_equals_its_row_of_a_large_batch(seed: int) -> None:
+    # the kernel's per-world work does not depend on the batch it runs in (B = 1 == row of B = 60)
     rng = np.random.default_rng(seed)
     scene, _, boxes = random_world(rng, batch=60, n=4)
     cl = clearances(boxes, scene)
-    ref = _clearances_full_path(boxes, scene, monkeypatch)
-    np.testing.assert_array_equal(cl.obstacle, ref.obstacle)  # the same formulas on the kept pairs
-    np.testing.assert_array_equal(cl.obstacle_collision, ref.obstacle_collision)
-    np.testing.assert_allclose(cl.robots, ref.robots, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(cl.robot_collision, ref.robot_collision)
+    for w in range(0, 60, 7):
+        one = clearances(boxes[w:w + 1], _world(scene, w))
+        np.testing.assert_array_equal(one.obstacle[0], cl.obstacle[w])
+        np.testing.assert_array_equal(one.obstacle_collision[0], cl.obstacle_collision[w])
+        np.testing.assert_array_equal(one.robots[0], cl.robots[w])
+        np.testing.assert_array_equal(one.robot_collision[0], cl.robot_collision[w])
     assert cl.obstacle_collision.any() and not cl.obstacle_collision.all()
     assert cl.robot_collision.any() and (cl.robots[np.isfinite(cl.robots)] > 0.5).any()
 
 
-def test_grouped_clearance_chunks_equal_one_chunk(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_clearances_equal_for_one_and_two_threads() -> None:
+    from formation_env import kernels
+
     rng = np.random.default_rng(5)
     scene, _, boxes = random_world(rng, batch=131, n=3)
-    monkeypatch.setattr(G, "_ELLIPSE_POLYGON_MAX_CORNERS", 0)
-    ref = _clearances_full_path(boxes, scene, monkeypatch)
-    per_world = 20 * 3 + 3 * (4 * scene.segments.shape[1] + (2 + 5 * scene.polygons.shape[2]) * scene.polygons.shape[1]
-                              + 40 * scene.ellipses.shape[1] + 2 * scene.circles.shape[1])
-    monkeypatch.setattr(G, "_CLEARANCE_CHUNK", 30 * per_world)  # chunks of 30 worlds (90 boxes), tail of 11
-    monkeypatch.setattr(G, "_BROAD_GROUP_BOXES", 200)  # groups of 2 chunks
-    cl = clearances(boxes, scene)
-    np.testing.assert_array_equal(cl.obstacle, ref.obstacle)
-    np.testing.assert_allclose(cl.robots, ref.robots, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(cl.robot_collision, ref.robot_collision)
+    serial = clearances(boxes, scene)
+    kernels.set_num_threads(2)
+    try:
+        threaded = clearances(boxes, scene)
+    finally:
+        kernels.set_num_threads(None)
+    for name in ("obstacle", "robots", "obstacle_collision", "robot_collision"):
+        np.testing.assert_array_equal(getattr(threaded, name), getattr(serial, name))
+    assert serial.obstacle_collision.any() and serial.robot_collision.any()
 
 
-def test_vertex_box_box_gap_equals_separating_axis_route() -> None:
+def test_box_box_distances_equal_brute_force_and_touching_is_zero() -> None:
     rng = np.random.default_rng(6)
-    b = 4000
+    b = 400
     boxes = np.concatenate([rng.uniform(-1, 1, (b, 2, 2)), rng.uniform(-4, 4, (b, 2, 1)),
                             rng.uniform(0.05, 0.4, (b, 2, 2))], -1)
     # touching pairs: box 1 placed flush against box 0's front face (same heading)
     boxes[:50, 1] = boxes[:50, 0]
     boxes[:50, 1, 0] += np.cos(boxes[:50, 0, 2]) * 2 * boxes[:50, 0, 3]
     boxes[:50, 1, 1] += np.sin(boxes[:50, 0, 2]) * 2 * boxes[:50, 0, 3]
-    c, rot, hl, hw, k = G._box_frame(boxes)
-    args = (c[:, :1], rot[:, :1], hl[:, :1], hw[:, :1], k[:, :, :1], c[:, 1:], rot[:, 1:], hl[:, 1:], hw[:, 1:],
-            k[:, :, 1:])
-    d0, o0 = G._box_box_gap(*args)
-    d1, o1 = G._box_box_gap_vertex(*args)
-    np.testing.assert_allclose(d1, d0, rtol=0, atol=1e-12)
-    assert np.array_equal(o1[50:], o0[50:]) and 0.05 < o0.mean() < 0.95
-    assert np.all(d1[:50] < 1e-12)  # touching: distance 0 (either route may call it overlap)
+    cl = clearances(boxes, Scene.empty(b))
+    d = cl.robots[:, 0, 1]
+    assert np.all(d[:50] < 1e-12)  # touching: distance 0 (rounding may call it overlap or not)
+    corners = box_corners(boxes)
+    for k in range(50, b):
+        ref = _polygon_distance_reference(corners[k, 0], corners[k, 1])
+        assert d[k] == pytest.approx(ref, abs=1e-12)
+        assert cl.robot_collision[k, 0, 1] == (ref == 0.0)
+    assert 0.05 < cl.robot_collision[:, 0, 1].mean() < 0.95
+    np.testing.assert_array_equal(cl.robots, cl.robots.transpose(0, 2, 1))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -237,9 +237,9 @@ def test_each_call_draws_the_same_number_of_normals() -> None:
     assert [d.shape for d in rng.draws] == [(4, 3, od.N_NOISE_INIT)] + [(4, 3, od.N_NOISE_STEP)] * 3
 
 
-@pytest.mark.parametrize(("use_accel", "b"), [(False, 4), (True, 4), (False, 30)])
+@pytest.mark.parametrize(("use_accel", "b"), [(False, 4), (True, 4), (False, 100)])
 def test_batched_worlds_equal_single_world_runs(use_accel: bool, b: int) -> None:
-    """Each world of a batch equals a B = 1 run fed the same draws (b = 30: the large-batch path)."""
+    """Each world of a batch equals a B = 1 run fed the same draws."""
     params = od.OdometryParams(
         np.array([0.0625, 0.08, 0.1]), np.array([0.445, 0.3, 0.5]), np.array([0, 1, 2]), ekf_use_accel=use_accel
     )
@@ -273,92 +273,112 @@ def test_robots_are_independent() -> None:
     assert not np.array_equal(a[-1].ekf_mean[:, 2], b[-1].ekf_mean[:, 2])
 
 
+def _reference_step(params: od.OdometryParams, i: int, st: dict, cmd, prev, true_pose, e, dt: float = DT) -> dict:
+    """One step of robot ``i`` as a textbook EKF (z = wheel speeds + gyro, np.linalg.inv), plain NumPy.
+
+    ``st``: this robot's odom (3,), x (6,), p (6, 6), bias, wheel_scale (2,), track_scale; ``e`` its 8
+    normals. Returns the same keys for the new state plus vel, imu and estimate.
+    """
+    r, track = params.wheel_radius[i], params.track_width[i]
+    s_l, s_r = st["wheel_scale"]
+    s_b = st["track_scale"]
+    v, om = cmd
+    dv, dom = v - prev[0], om - prev[1]
+    intensity = abs(om) / params.slip_omega_ref + abs(dv) / (params.slip_accel_ref * dt)
+    intensity += abs(dom) / (params.slip_alpha_ref * dt)
+    kappa = params.slip_std * min(intensity, 1.0)
+    rel = np.sqrt(params.wheel_noise_rel**2 + kappa**2)
+    phi = np.array([(v - 0.5 * track * s_b * om) / (r * s_l), (v + 0.5 * track * s_b * om) / (r * s_r)])
+    phi = phi * (1 + rel * e[0:2]) + params.wheel_noise_abs * e[2:4]
+    v_m, om_m = 0.5 * r * (phi[0] + phi[1]), r * (phi[1] - phi[0]) / track
+    bias = st["bias"] + params.gyro_bias_walk * np.sqrt(dt) * e[4]
+    gyro = om + bias + params.gyro_noise_std / np.sqrt(dt) * e[5]
+    imu = np.array([gyro, dv / dt + params.accel_noise_std * e[6], v * om + params.accel_noise_std * e[7]])
+    odom = integrate_arc(st["odom"], np.array(v_m), np.array(om_m), dt)
+    # update with z = (phi_left, phi_right, gyro), h(x) = ((v - b w / 2) / r, (v + b w / 2) / r, w + bias)
+    x, p = st["x"].copy(), st["p"]
+    h = np.zeros((3, 6))
+    h[0, 3] = h[1, 3] = 1 / r
+    h[0, 4], h[1, 4] = -track / (2 * r), track / (2 * r)
+    h[2, 4] = h[2, 5] = 1.0
+    z = np.array([phi[0], phi[1], gyro])
+    var_phi = (rel**2 + params.radius_error_std**2) * phi**2 + params.wheel_noise_abs**2 + 1e-10
+    var_phi += 0.5 * (params.track_error_std * (phi[1] - phi[0])) ** 2
+    rr = np.diag([var_phi[0], var_phi[1], params.gyro_noise_std**2 / dt + 1e-10])
+    a_inv = np.linalg.inv(np.array([[r / 2, r / 2], [-r / track, r / track]]))  # (v, w) -> phi
+    rr[:2, :2] += a_inv @ np.diag(params.ekf_wheel_var) @ a_inv.T
+    gain = p @ h.T @ np.linalg.inv(h @ p @ h.T + rr)
+    x = x + gain @ (z - h @ x)
+    a = np.eye(6) - gain @ h
+    p = a @ p @ a.T + gain @ rr @ gain.T  # Joseph form
+    if params.ekf_use_accel:  # scalar update with accel y = v * omega (second-order variance)
+        hv = np.array([0, 0, 0, x[4], x[3], 0])
+        var = params.accel_noise_std**2 + 1e-10 + p[3, 3] * p[4, 4] + p[3, 4] ** 2
+        k_ay = p @ hv / (hv @ p @ hv + var)
+        x = x + k_ay * (imu[2] - x[3] * x[4])
+        a = np.eye(6) - np.outer(k_ay, hv)
+        p = a @ p @ a.T + var * np.outer(k_ay, k_ay)
+    # propagation along the arc; F = d(arc)/dx with its omega column to first order
+    th, vv, ww = x[2], x[3], x[4]
+    half = 0.5 * ww * dt
+    chord = np.sinc(half / np.pi)
+    d, mid = vv * dt * chord, th + half
+    f = np.eye(6)
+    f[0, 2], f[1, 2] = -d * np.sin(mid), d * np.cos(mid)
+    f[0, 3], f[1, 3] = dt * chord * np.cos(mid), dt * chord * np.sin(mid)
+    f[0, 4], f[1, 4], f[2, 4] = -0.5 * dt * d * np.sin(mid), 0.5 * dt * d * np.cos(mid), dt
+    x[:3] = integrate_arc(x[:3], np.array(vv), np.array(ww), dt)
+    p = f @ p @ f.T
+    p = 0.5 * (p + p.T) + np.diag(params.ekf_process_noise) * dt
+    source = params.pose_source[i]
+    estimate = (true_pose, odom, x[:3])[source]
+    vel = np.array(cmd, dtype=float) if source == 0 else np.array([v_m, om_m])
+    return {"odom": odom, "x": x, "p": p, "bias": bias, "vel": vel, "imu": imu, "estimate": estimate,
+            "wheel_scale": st["wheel_scale"], "track_scale": s_b}
+
+
 def _reference_run(params: od.OdometryParams, cmds: np.ndarray, start: np.ndarray, draws: list[np.ndarray]):
-    """Plain per-robot loop with the textbook EKF (z = wheel speeds + gyro, np.linalg.inv)."""
+    """Plain per-robot loop of :func:`_reference_step` from the initial state of ``draws[0]``."""
     b, n = start.shape[:2]
     init = draws[0]
     out = []
     for w in range(b):
         for i in range(n):
-            r, track = params.wheel_radius[i], params.track_width[i]
-            s_l, s_r = np.clip(1 + params.radius_error_std * init[w, i, 0:2], 0.5, 1.5)
-            s_b = np.clip(1 + params.track_error_std * init[w, i, 2], 0.5, 1.5)
-            bias = params.gyro_bias_std * init[w, i, 3]
-            odom = start[w, i].copy()
-            x = np.zeros(6)
-            x[:3] = start[w, i]
-            p = np.diag(list(params.ekf_initial_cov) + [max(params.gyro_bias_std**2, 1e-12)])
-            h = np.zeros((3, 6))  # z = (phi_left, phi_right, gyro)
-            h[0, 3] = h[1, 3] = 1 / r
-            h[0, 4], h[1, 4] = -track / (2 * r), track / (2 * r)
-            h[2, 4] = h[2, 5] = 1.0
+            st = {
+                "odom": start[w, i].copy(),
+                "x": np.concatenate([start[w, i], np.zeros(3)]),
+                "p": np.diag(list(params.ekf_initial_cov) + [max(params.gyro_bias_std**2, 1e-12)]),
+                "bias": params.gyro_bias_std * init[w, i, 3],
+                "wheel_scale": np.clip(1 + params.radius_error_std * init[w, i, 0:2], 0.5, 1.5),
+                "track_scale": np.clip(1 + params.track_error_std * init[w, i, 2], 0.5, 1.5),
+            }
             prev = np.zeros(2)
             for k, cmd in enumerate(cmds):
-                e = draws[k + 1][w, i]
-                v, om = cmd[w, i]
-                dv, dom = v - prev[0], om - prev[1]
+                st = _reference_step(params, i, st, cmd[w, i], prev, None, draws[k + 1][w, i])
                 prev = cmd[w, i]
-                intensity = abs(om) / params.slip_omega_ref + abs(dv) / (params.slip_accel_ref * DT)
-                intensity += abs(dom) / (params.slip_alpha_ref * DT)
-                kappa = params.slip_std * min(intensity, 1.0)
-                rel = np.sqrt(params.wheel_noise_rel**2 + kappa**2)
-                phi = np.array([(v - 0.5 * track * s_b * om) / (r * s_l), (v + 0.5 * track * s_b * om) / (r * s_r)])
-                phi = phi * (1 + rel * e[0:2]) + params.wheel_noise_abs * e[2:4]
-                v_m, om_m = 0.5 * r * (phi[0] + phi[1]), r * (phi[1] - phi[0]) / track
-                bias = bias + params.gyro_bias_walk * np.sqrt(DT) * e[4]
-                gyro = om + bias + params.gyro_noise_std / np.sqrt(DT) * e[5]
-                odom = integrate_arc(odom, np.array(v_m), np.array(om_m), DT)
-                z = np.array([phi[0], phi[1], gyro])
-                var_phi = (rel**2 + params.radius_error_std**2) * phi**2 + params.wheel_noise_abs**2 + 1e-10
-                var_phi += 0.5 * (params.track_error_std * (phi[1] - phi[0])) ** 2
-                rr = np.diag([var_phi[0], var_phi[1], params.gyro_noise_std**2 / DT + 1e-10])
-                a_inv = np.linalg.inv(np.array([[r / 2, r / 2], [-r / track, r / track]]))  # (v, w) -> phi
-                rr[:2, :2] += a_inv @ np.diag(params.ekf_wheel_var) @ a_inv.T
-                gain = p @ h.T @ np.linalg.inv(h @ p @ h.T + rr)
-                x = x + gain @ (z - h @ x)
-                a = np.eye(6) - gain @ h
-                p = a @ p @ a.T + gain @ rr @ gain.T
-                if params.ekf_use_accel:  # scalar update with accel y = v * omega (second-order variance)
-                    accel_y = v * om + params.accel_noise_std * e[7]
-                    hv = np.array([0, 0, 0, x[4], x[3], 0])
-                    var = params.accel_noise_std**2 + 1e-10 + p[3, 3] * p[4, 4] + p[3, 4] ** 2
-                    s_ay = hv @ p @ hv + var
-                    k_ay = p @ hv / s_ay
-                    x = x + k_ay * (accel_y - x[3] * x[4])
-                    a = np.eye(6) - np.outer(k_ay, hv)
-                    p = a @ p @ a.T + var * np.outer(k_ay, k_ay)
-                th, vv, ww = x[2], x[3], x[4]
-                half = 0.5 * ww * DT
-                chord = np.sinc(half / np.pi)
-                d, mid = vv * DT * chord, th + half
-                f = np.eye(6)
-                f[0, 2], f[1, 2] = -d * np.sin(mid), d * np.cos(mid)
-                f[0, 3], f[1, 3] = DT * chord * np.cos(mid), DT * chord * np.sin(mid)
-                f[0, 4], f[1, 4], f[2, 4] = -0.5 * DT * d * np.sin(mid), 0.5 * DT * d * np.cos(mid), DT
-                x[:3] = integrate_arc(x[:3], np.array(vv), np.array(ww), DT)
-                p = f @ p @ f.T
-                p = 0.5 * (p + p.T) + np.diag(params.ekf_process_noise) * DT
-            out.append((odom, x, p, np.array([v_m, om_m]), bias))
+            out.append((st["odom"], st["x"], st["p"], st["vel"], st["bias"]))
     return out
+
+
+def _noisy_params(**kw: object) -> od.OdometryParams:
+    """Three robots of different geometry, large noise (so every term of the model matters)."""
+    args = {
+        "wheel_noise_rel": 0.05,
+        "radius_error_std": 0.02,
+        "track_error_std": 0.03,
+        "slip_std": 0.1,
+        "gyro_noise_std": 0.01,
+        "gyro_bias_std": 0.01,
+        "gyro_bias_walk": 0.001,
+        "accel_noise_std": 0.01,
+    }
+    args.update(kw)
+    return od.OdometryParams(np.array([0.0625, 0.08, 0.1]), np.array([0.445, 0.3, 0.5]), **args)
 
 
 @pytest.mark.parametrize(("use_accel", "wheel_var"), [(False, (0.0, 0.0)), (True, (0.01, 0.3))])
 def test_vectorised_equals_plain_loop_reference(use_accel: bool, wheel_var: tuple[float, float]) -> None:
-    params = od.OdometryParams(
-        np.array([0.0625, 0.08, 0.1]),
-        np.array([0.445, 0.3, 0.5]),
-        np.array([1, 2, 2]),
-        wheel_noise_rel=0.05,
-        radius_error_std=0.02,
-        track_error_std=0.03,
-        slip_std=0.1,
-        gyro_noise_std=0.01,
-        gyro_bias_std=0.01,
-        gyro_bias_walk=0.001,
-        accel_noise_std=0.01,
-        ekf_use_accel=use_accel,
-        ekf_wheel_var=wheel_var,
-    )
+    params = _noisy_params(pose_source=np.array([1, 2, 2]), ekf_use_accel=use_accel, ekf_wheel_var=wheel_var)
     b, n = 2, 3
     gen = np.random.default_rng(21)
     cmds = np.repeat(gen.uniform(-0.6, 0.6, (8, b, n, 2)), 10, axis=0)
@@ -376,6 +396,56 @@ def test_vectorised_equals_plain_loop_reference(use_accel: bool, wheel_var: tupl
         assert last.gyro_bias[w, i] == pytest.approx(bias, rel=1e-12)
     assert np.array_equal(last.estimate[:, 0], last.odom_pose[:, 0])
     assert np.array_equal(last.estimate[:, 1:], last.ekf_mean[:, 1:, :3])
+
+
+@pytest.mark.parametrize("use_accel", [False, True])
+@pytest.mark.parametrize("same_geometry", [False, True])
+def test_one_step_from_random_states_equals_reference(use_accel: bool, same_geometry: bool) -> None:
+    """One step from random means, random SPD covariances and random commands (any pose source per
+    robot) equals the textbook per-robot step, every field."""
+    params = _noisy_params(pose_source=np.array([2, 0, 1]), ekf_use_accel=use_accel, ekf_wheel_var=(0.02, 0.1))
+    if same_geometry:
+        params = od.OdometryParams(np.full(3, MIR_R), np.full(3, MIR_B), np.array([1, 2, 0]), ekf_use_accel=use_accel)
+    b, n = 5, 3
+    gen = np.random.default_rng(31 + use_accel + 2 * same_geometry)
+    state = od.init_estimator(params, gen.uniform(-3, 3, (b, n, 3)), gen)
+    root = gen.standard_normal((b, n, 6, 6)) * gen.uniform(1e-4, 1.0, (b, n, 1, 6))
+    cov = root @ np.swapaxes(root, -1, -2) + 1e-8 * np.eye(6)
+    mean = np.concatenate([gen.uniform(-3, 3, (b, n, 3)), gen.normal(0, 0.5, (b, n, 3))], -1)
+    state = replace(state, ekf_cov=cov, ekf_mean=mean, odom_pose=gen.uniform(-3, 3, (b, n, 3)))
+    u, prev = gen.uniform(-1, 1, (b, n, 2)), gen.uniform(-1, 1, (b, n, 2))
+    u[0] = 0.0  # standstill (omega = 0 arcs) in world 0
+    u[1, :, 1] = 0.0  # straight lines in world 1
+    true_pose = gen.uniform(-3, 3, (b, n, 3))
+    rec = RecordingRng(2)
+    new = od.step_estimator(params, state, u, prev, true_pose, DT, rec)
+    noise = rec.draws[0]
+    for w in range(b):
+        for i in range(n):
+            st = {name: getattr(state, field)[w, i] for name, field in _REF_FIELDS.items()}
+            ref = _reference_step(params, i, st, u[w, i], prev[w, i], true_pose[w, i], noise[w, i])
+            assert pose_error(new.odom_pose[w, i], ref["odom"]).max() < 1e-12
+            assert pose_error(new.ekf_mean[w, i, :3], ref["x"][:3]).max() < 1e-10
+            np.testing.assert_allclose(new.ekf_mean[w, i, 3:], ref["x"][3:], rtol=1e-9, atol=1e-11)
+            scale = np.sqrt(np.diag(ref["p"]))  # covariance entries relative to sqrt(P_ii P_jj)
+            np.testing.assert_allclose(new.ekf_cov[w, i] / np.outer(scale, scale), ref["p"] / np.outer(scale, scale),
+                                       rtol=0, atol=1e-9)
+            np.testing.assert_allclose(new.velocity_estimate[w, i], ref["vel"], rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(new.imu[w, i], ref["imu"], rtol=1e-12, atol=1e-14)
+            assert pose_error(new.estimate[w, i], ref["estimate"]).max() < 1e-10
+            assert new.gyro_bias[w, i] == pytest.approx(ref["bias"], rel=1e-14)
+    assert np.array_equal(new.ekf_cov, np.swapaxes(new.ekf_cov, -1, -2))
+    assert new.wheel_map is state.wheel_map
+
+
+_REF_FIELDS = {
+    "odom": "odom_pose",
+    "x": "ekf_mean",
+    "p": "ekf_cov",
+    "bias": "gyro_bias",
+    "wheel_scale": "wheel_scale",
+    "track_scale": "track_scale",
+}
 
 
 def test_ekf_wheel_var_makes_heading_gyro_based() -> None:
@@ -544,13 +614,12 @@ def test_call_validation() -> None:
 
 @pytest.mark.parametrize("use_accel", [False, True])
 def test_large_batch_same_geometry_equals_single_worlds_and_reference(use_accel: bool) -> None:
-    """B * N above the large-batch threshold with identical robots (the shared-matrix BLAS path) equals
-    B = 1 runs (the small-batch path) and the plain per-robot reference loop."""
+    """A large batch of identical robots equals B = 1 runs fed the same draws and the plain per-robot
+    reference loop."""
     params = mir_params(
         3, source=[2, 1, 2], ekf_use_accel=use_accel, wheel_noise_rel=0.05, slip_std=0.1, gyro_noise_std=0.01
     )
     b, n = 25, 3
-    assert b * n > od._BIG_BATCH
     gen = np.random.default_rng(4)
     cmds = np.repeat(gen.uniform(-0.6, 0.6, (6, b, n, 2)), 8, axis=0)
     start = gen.uniform(-2, 2, (b, n, 3))
@@ -560,7 +629,7 @@ def test_large_batch_same_geometry_equals_single_worlds_and_reference(use_accel:
     for w in (0, 13, b - 1):
         _, single = drive(params, cmds[:, w : w + 1], 1, ReplayRng(rec.draws, slice(w, w + 1)), start=start[w : w + 1])
         for f in fields(od.EstimatorState):
-            np.testing.assert_allclose(getattr(single[-1], f.name)[0], getattr(last, f.name)[w], rtol=1e-12, atol=1e-14)
+            assert np.array_equal(getattr(single[-1], f.name)[0], getattr(last, f.name)[w]), f.name
     p = last.ekf_cov
     assert np.array_equal(p, np.swapaxes(p, -1, -2))
     ref = _reference_run(params, cmds[:, :1], start[:1], [d[:1] for d in rec.draws])

@@ -263,12 +263,16 @@ def random_setup(seed: int, batch: int = 3, n: int = 3):
         {"noise_model": "cubic", "firing_mode": "sequential", "dropout_probability": 0.3, "n_rays": 3},
     ],
 )
-@pytest.mark.parametrize("kernel", ["small", "large"])
-def test_sense_equals_reference_loop(kw: dict, kernel: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    if kernel == "large":  # the chunked large-batch ray kernel, on 2 threads
-        monkeypatch.setattr(geometry, "_SOA_MIN_PAIRS", 0)
-        monkeypatch.setattr(geometry, "_SOA_CHUNK_ELEMENTS", 1)
-        monkeypatch.setattr(geometry, "_NUM_THREADS", 2)
+@pytest.mark.parametrize("threads", [1, 2])
+def test_sense_equals_reference_loop(kw: dict, threads: int) -> None:
+    geometry.set_num_threads(threads)  # the serial and the parallel build of the kernel
+    try:
+        _check_sense_against_reference(kw)
+    finally:
+        geometry.set_num_threads(None)
+
+
+def _check_sense_against_reference(kw: dict) -> None:
     params = pioneer_mix(**kw)
     for seed in range(3):
         scene, poses = random_setup(seed)
@@ -283,11 +287,61 @@ def test_sense_equals_reference_loop(kw: dict, kernel: str, monkeypatch: pytest.
         np.testing.assert_allclose(vec.ranges, ref.ranges, rtol=0, atol=1e-9)
         assert np.all(vec.ranges >= 0.1) and np.all(vec.ranges[:, 0] <= 3.5) and np.all(vec.ranges <= 5.0)
         assert (vec.true_ranges < params.range_max[None, :, None]).sum() > 10  # real echoes were compared
+        np.testing.assert_array_equal(vec.fired, fired_mask(params, steps, 0.1))
         # float32 ray casting stays within 0.1 mm of the reference (noise-free part)
         p32 = pioneer_mix(**kw, precision="float32")
         v32 = sense(p32, *args[1:], np.random.default_rng(seed), previous)
         close = np.abs(v32.true_ranges - ref.true_ranges) < 1e-4
         assert close.mean() > 0.98
+        np.testing.assert_array_equal(v32.fired, vec.fired)
+        # the default precision ("auto") casts in float64
+        f64 = sense(pioneer_mix(**kw, precision="float64"), *args[1:], np.random.default_rng(seed), previous)
+        np.testing.assert_array_equal(f64.ranges, vec.ranges)
+
+
+class _Replay:
+    """Stands in for a Generator: returns given standard normals and uniforms (one world's share)."""
+
+    def __init__(self, normals: np.ndarray, uniforms: np.ndarray) -> None:
+        self.normals, self.uniforms = normals, uniforms
+
+    def standard_normal(self, shape: tuple[int, ...]) -> np.ndarray:
+        return self.normals.reshape(shape)
+
+    def random(self, shape: tuple[int, ...]) -> np.ndarray:
+        return self.uniforms.reshape(shape)
+
+
+@pytest.mark.parametrize("kw", [{"noise_model": "proportional", "dropout_probability": 0.4},
+                                {"noise_model": "cubic", "firing_mode": "sequential", "n_rays": 4}])
+def test_batch_of_one_equals_row_of_a_batch_and_threads(kw: dict) -> None:
+    """sense on 64 worlds == sense on each world alone (same noise draws) == sense on 2 threads, bit for bit."""
+    batch = 64
+    params = pioneer_mix(**kw)
+    scene, poses = random_setup(5, batch=batch)
+    boxes = boxes_for(poses)
+    steps = np.arange(batch) % 9
+    previous = np.random.default_rng(1).uniform(0.1, 3.5, (batch, 3, 8))
+    whole = sense(params, poses, boxes, scene, steps, 0.1, np.random.default_rng(4), previous)
+    draws = np.random.default_rng(4)
+    z, u = draws.standard_normal((batch, 3, 8)), draws.random((batch, 3, 8))
+    for i in (0, 31, 63):
+        one = Scene(scene.circles[i:i + 1], scene.ellipses[i:i + 1], scene.polygons[i:i + 1], scene.segments[i:i + 1])
+
+        row = sense(params, poses[i:i + 1], boxes[i:i + 1], one, steps[i:i + 1], 0.1,
+                    _Replay(z[i:i + 1], u[i:i + 1]), previous[i:i + 1])
+        np.testing.assert_array_equal(row.ranges[0], whole.ranges[i])
+        np.testing.assert_array_equal(row.true_ranges[0], whole.true_ranges[i])
+        np.testing.assert_array_equal(row.fired[0], whole.fired[i])
+    geometry.set_num_threads(2)
+    try:
+        threaded = sense(params, poses, boxes, scene, steps, 0.1, np.random.default_rng(4), previous)
+    finally:
+        geometry.set_num_threads(None)
+    np.testing.assert_array_equal(threaded.ranges, whole.ranges)
+    np.testing.assert_array_equal(threaded.true_ranges, whole.true_ranges)
+    np.testing.assert_array_equal(threaded.fired, whole.fired)
+    assert (whole.true_ranges < params.range_max[None, :, None]).mean() > 0.3
 
 
 # ---------------------------------------------------------------------------------------------

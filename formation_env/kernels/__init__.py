@@ -22,6 +22,7 @@ Conventions for every kernel module in this package:
 from __future__ import annotations
 
 import os
+import types
 from collections.abc import Callable
 from typing import Any
 
@@ -51,7 +52,7 @@ def parallel_jit(func: Callable[..., Any]) -> Callable[..., Any]:
     def call(*args: Any) -> Any:
         if _THREADS[0] > 1:
             if not builds:
-                builds.append(numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(func))
+                builds.append(numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(_renamed(func)))
             return builds[0](*args)
         return serial(*args)
 
@@ -60,6 +61,16 @@ def parallel_jit(func: Callable[..., Any]) -> Callable[..., Any]:
     call.__name__ = func.__name__
     call.__wrapped__ = func  # type: ignore[attr-defined]
     return call
+
+
+def _renamed(func: Callable[..., Any]) -> Callable[..., Any]:
+    """A copy of ``func`` under another qualified name: numba's disk cache is keyed by the function's
+    name and source location, not by the ``parallel`` flag, so the parallel build needs its own key
+    (otherwise it would load the cached serial machine code)."""
+    clone = types.FunctionType(func.__code__, func.__globals__, func.__name__, func.__defaults__, func.__closure__)
+    clone.__qualname__ = func.__qualname__ + "__parallel"
+    clone.__doc__ = func.__doc__
+    return clone
 
 
 def _default_threads() -> int:
