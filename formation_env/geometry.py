@@ -411,7 +411,7 @@ def set_num_threads(n: int | None) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# Scalar reference (plain Python, used to check the vectorised kernels)
+# Scalar reference (plain Python, used to check the compiled ray kernels)
 # ---------------------------------------------------------------------------------------------
 
 
@@ -452,7 +452,7 @@ def _ray_convex_scalar(ox: float, oy: float, dx: float, dy: float, verts: list[t
 
 def cast_ray_reference(ox: float, oy: float, angle: float, max_range: float, scene: Scene, world: int,
                        boxes: np.ndarray, owner: int, include_robots: bool = True) -> tuple[float, float, int]:
-    """One ray in plain Python (reference for the vectorised kernel).
+    """One ray in plain Python (reference for the compiled ray kernel).
 
     Args:
         ox, oy: ray start [m]; angle: direction [rad]; max_range [m].

@@ -7,7 +7,12 @@ unicycle kinematics, dead reckoning, collisions, sonar, formation errors and met
 Rewards, observations and the env shell read the state; nothing here imports an RL library.
 
 Every array in :class:`WorldState` has the batch as its leading dimension, so worlds that finished
-can be reset independently (:func:`replace_worlds`). Units: m, rad, s.
+can be reset independently (:func:`replace_worlds`). A state is never modified in place: every step
+makes new arrays (the env's deferred sensor packets rely on this). Units: m, rad, s.
+
+The arithmetic of a step runs in the compiled kernels of :mod:`formation_env.kernels` (motion,
+estimator, clearance, rays, bookkeeping), one kernel per stage for every batch size; this module
+allocates their outputs and passes the arrays between them.
 """
 
 from __future__ import annotations
