@@ -304,17 +304,8 @@ def reference_rays(origins, angles, max_range, scene, boxes, include_robots=True
     return out
 
 
-@pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_cast_rays_equals_reference_loop(seed: int, threads: int) -> None:
-    G.set_num_threads(threads)  # the serial and the parallel build of the kernel
-    try:
-        _check_cast_rays_against_reference(seed)
-    finally:
-        G.set_num_threads(None)
-
-
-def _check_cast_rays_against_reference(seed: int) -> None:
+def test_cast_rays_equals_reference_loop(seed: int, kernel_threads: int) -> None:
     rng = np.random.default_rng(seed)
     scene, poses, boxes = random_world(rng)
     origins = poses[:, :, None, :2] + rng.normal(0, 0.1, (3, 3, 40, 2))

@@ -263,16 +263,7 @@ def random_setup(seed: int, batch: int = 3, n: int = 3):
         {"noise_model": "cubic", "firing_mode": "sequential", "dropout_probability": 0.3, "n_rays": 3},
     ],
 )
-@pytest.mark.parametrize("threads", [1, 2])
-def test_sense_equals_reference_loop(kw: dict, threads: int) -> None:
-    geometry.set_num_threads(threads)  # the serial and the parallel build of the kernel
-    try:
-        _check_sense_against_reference(kw)
-    finally:
-        geometry.set_num_threads(None)
-
-
-def _check_sense_against_reference(kw: dict) -> None:
+def test_sense_equals_reference_loop(kw: dict, kernel_threads: int) -> None:
     params = pioneer_mix(**kw)
     for seed in range(3):
         scene, poses = random_setup(seed)

@@ -129,6 +129,27 @@ def _ellipse_t(px, py, cq, ca, sa, ia, ib, dx, dy):  # noqa: ANN001, ANN202
 
 
 @jit
+def _ellipse_local(ell, b, k, ox, oy):  # noqa: ANN001, ANN202
+    """Ellipse (b, k) seen from origin o in its unit-circle frame: (px, py, cq, ca, sa, ia, ib), p = centre - o
+    there, cq = |p|^2 - 1 (<= 0: o inside), (ca, sa) its axis direction, (ia, ib) the inverse semi-axes."""
+    rx = ell[b, k, 0] - ox
+    ry = ell[b, k, 1] - oy
+    ca = ell[b, k, 2]
+    sa = ell[b, k, 3]
+    ia = ell[b, k, 4]
+    ib = ell[b, k, 5]
+    px = (ca * rx + sa * ry) * ia
+    py = (ca * ry - sa * rx) * ib
+    return px, py, px * px + py * py - _ONE, ca, sa, ia, ib
+
+
+@jit
+def _segment_local(seg, b, k, ox, oy):  # noqa: ANN001, ANN202
+    """End points of segment (b, k) relative to origin o: (w0x, w0y, w1x, w1y)."""
+    return seg[b, k, 0] - ox, seg[b, k, 1] - oy, seg[b, k, 2] - ox, seg[b, k, 3] - oy
+
+
+@jit
 def _polygon_t(poly, b, k, ox, oy, dx, dy):  # noqa: ANN001, ANN202
     """Ray vs convex polygon (b, k) by half-plane clipping: (distance or inf, entering edge or -1)."""
     enter = -_INF
@@ -319,17 +340,10 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
                         best, ray = t, r
                 limit = min(limit, best)
             for k in range(ell.shape[1]):
-                rx = ell[b, k, 0] - ox
-                ry = ell[b, k, 1] - oy
-                if _disc_out(rx, ry, ell[b, k, 6], limit, cone, e1x, e1y, e2x, e2y, ux, uy):
+                if _disc_out(ell[b, k, 0] - ox, ell[b, k, 1] - oy, ell[b, k, 6], limit, cone, e1x, e1y, e2x, e2y,
+                             ux, uy):
                     continue
-                ca = ell[b, k, 2]
-                sa = ell[b, k, 3]
-                ia = ell[b, k, 4]
-                ib = ell[b, k, 5]
-                px = (ca * rx + sa * ry) * ia
-                py = (ca * ry - sa * rx) * ib
-                cq = px * px + py * py - _ONE
+                px, py, cq, ca, sa, ia, ib = _ellipse_local(ell, b, k, ox, oy)
                 for r in range(rr):
                     t = _ZERO if cq <= _ZERO else _ellipse_t(px, py, cq, ca, sa, ia, ib, dirs[b, r, 0], dirs[b, r, 1])
                     if t < best or (t == best and r < ray):
@@ -345,10 +359,7 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
                         best, ray = t, r
                 limit = min(limit, best)
             for k in range(seg.shape[1]):
-                w0x = seg[b, k, 0] - ox
-                w0y = seg[b, k, 1] - oy
-                w1x = seg[b, k, 2] - ox
-                w1y = seg[b, k, 3] - oy
+                w0x, w0y, w1x, w1y = _segment_local(seg, b, k, ox, oy)
                 if _segment_out(w0x, w0y, w1x, w1y, limit, cone, e1x, e1y, e2x, e2y, ux, uy):
                     continue
                 tnum = w0x * w1y - w0y * w1x
@@ -384,17 +395,9 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
                 if t < t_hit:
                     t_hit, kind, hit = t, 0, k
             for k in range(ell.shape[1]):
-                rx = ell[b, k, 0] - ox
-                ry = ell[b, k, 1] - oy
-                if _disc_out(rx, ry, ell[b, k, 6], best, True, dx, dy, dx, dy, dx, dy):
+                if _disc_out(ell[b, k, 0] - ox, ell[b, k, 1] - oy, ell[b, k, 6], best, True, dx, dy, dx, dy, dx, dy):
                     continue
-                ca = ell[b, k, 2]
-                sa = ell[b, k, 3]
-                ia = ell[b, k, 4]
-                ib = ell[b, k, 5]
-                px = (ca * rx + sa * ry) * ia
-                py = (ca * ry - sa * rx) * ib
-                cq = px * px + py * py - _ONE
+                px, py, cq, ca, sa, ia, ib = _ellipse_local(ell, b, k, ox, oy)
                 t = _ZERO if cq <= _ZERO else _ellipse_t(px, py, cq, ca, sa, ia, ib, dx, dy)
                 if t < t_hit:
                     t_hit, kind, hit = t, 1, k
@@ -406,10 +409,7 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
                 if t < t_hit:
                     t_hit, kind, hit, aux = t, 2, k, e
             for k in range(seg.shape[1]):
-                w0x = seg[b, k, 0] - ox
-                w0y = seg[b, k, 1] - oy
-                w1x = seg[b, k, 2] - ox
-                w1y = seg[b, k, 3] - oy
+                w0x, w0y, w1x, w1y = _segment_local(seg, b, k, ox, oy)
                 if _segment_out(w0x, w0y, w1x, w1y, best, True, dx, dy, dx, dy, dx, dy):
                     continue
                 t = _segment_t(w0x, w0y, w1x, w1y, w0x * w1y - w0y * w1x, dx, dy)
