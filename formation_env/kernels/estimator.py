@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from formation_env.kernels import jit
+from formation_env.kernels.motion import wrap
 
 # --- layout of one row of the packed constants (one row per robot, shape (N, N_CONST))
 C_DT = 0  # step length dt [s]
@@ -42,13 +43,6 @@ C_HH = 28  # (r/2)^2 [m^2]
 C_HG = 29  # (r/2) (r/b) [m]
 C_GG = 30  # (r/b)^2
 N_CONST = 31
-
-_TWO_PI = 2.0 * math.pi
-
-
-@jit
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % _TWO_PI - math.pi
 
 
 @jit
@@ -224,7 +218,7 @@ def step_estimators(
             mid = odom[b, i, 2] + half
             ox = dist * math.cos(mid) + odom[b, i, 0]
             oy = dist * math.sin(mid) + odom[b, i, 1]
-            oth = _wrap(mid + half)
+            oth = wrap(mid + half)
             odom_out[b, i, 0] = ox
             odom_out[b, i, 1] = oy
             odom_out[b, i, 2] = oth
@@ -240,7 +234,7 @@ def step_estimators(
             dy = dist * sin_m
             xo[0] = dx + xo[0]
             xo[1] = dy + xo[1]
-            xo[2] = _wrap(mid + half)
+            xo[2] = wrap(mid + half)
 
             # --- P <- F P F^T + Q, F = arc Jacobian at the updated mean (its omega column to first order)
             f02 = -dy
