@@ -5,8 +5,8 @@ One run measures env-steps/s and agent-steps/s for:
 * ``formation_env`` PettingZoo Parallel API, B = 1, scenario ``fujimori2018_large_obstacle`` (3 robots);
 * ``formation_env`` batched core (:class:`formation_env.vector.BatchedFormationEnv`),
   B in {1, 64, 1024, 4096};
-* PettingZoo MPE2 ``simple_spread`` (the newest ``_vN`` installed) Parallel API, N = 3, continuous
-  actions, B = 1 (if ``mpe2`` is installed);
+* PettingZoo MPE2 ``simple_spread_v3`` (or, where mpe2 >= 1.2 no longer has it, the newest
+  ``simple_spread_vN``) Parallel API, N = 3, continuous actions, B = 1 (if ``mpe2`` is installed);
 * VMAS on CPU, a small custom scenario written below (3 ``DiffDrive`` agents, each with a 24-ray ``Lidar``
   that sees 5 circular obstacles and the other agents; lidar readings are part of the observation),
   num_envs in {1, 64, 1024, 4096}, ``torch.set_num_threads(2)`` (if ``vmas`` is installed), plus one
@@ -292,7 +292,9 @@ def bench_formation_batched(batch: int, budget: Budget) -> CaseResult:
 
 
 def simple_spread_module() -> Any:
-    """The newest ``mpe2.simple_spread_vN`` module installed (mpe2 1.2 renamed v3 to v4)."""
+    """``mpe2.simple_spread_v3`` (the comparison the targets name) if installed, else the newest
+    ``simple_spread_vN``: mpe2 1.2 ships only v4, the same physics with optional partial
+    observability (off by default) and success-on-the-last-cycle reported as termination."""
     import mpe2
 
     versions = sorted(
@@ -302,11 +304,11 @@ def simple_spread_module() -> Any:
     )
     if not versions:
         raise ImportError(f"mpe2 {getattr(mpe2, '__version__', '?')} has no simple_spread_vN module")
-    return importlib.import_module(f"mpe2.simple_spread_v{versions[-1]}")
+    return importlib.import_module(f"mpe2.simple_spread_v{3 if 3 in versions else versions[-1]}")
 
 
 def mpe2_case() -> tuple[CaseResult, Callable[[], Any] | None]:
-    """PettingZoo MPE2 simple_spread (newest version, N = 3, continuous actions), Parallel API, B = 1."""
+    """PettingZoo MPE2 simple_spread (:func:`simple_spread_module`, N = 3, continuous actions), Parallel API, B = 1."""
     res = CaseResult("MPE2 simple_spread PZ parallel", "mpe2", "pettingzoo-parallel", 1, N_AGENTS)
     if importlib.util.find_spec("mpe2") is None:
         res.status = "not installed"

@@ -71,8 +71,8 @@ def step_metrics(params: WorldParams, state: WorldState) -> dict[str, np.ndarray
 def world_step_metrics(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, float]:
     """:func:`step_metrics` of one world as Python floats (what ``infos[agent]["step_metrics"]`` holds)."""
     worst, mde, mx = _running(params, state)[:, world].tolist()
-    collisions = float(state.robot_collision_events[world] + state.obstacle_collision_events[world])
-    return dict(zip(STEP_METRIC_NAMES, (worst, mde, mx, collisions, float(state.min_clearance[world]))))
+    collisions = float(state.robot_collision_events.item(world) + state.obstacle_collision_events.item(world))
+    return dict(zip(STEP_METRIC_NAMES, (worst, mde, mx, collisions, state.min_clearance.item(world))))
 
 
 def episode_summary(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, Any]:

@@ -93,6 +93,7 @@ class FormationParallelEnv(ParallelEnv):
         self.possible_agents = list(self.params.agents)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._batch_action_shape = (1, self.params.n_robots, 2)
         self.layout = observation_layout(self.params)
         self._obs_space = spaces.Box(self.layout.low, self.layout.high, dtype=np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -141,15 +142,15 @@ class FormationParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if self._world is None or self._done:
             raise ResetNeededError("step() called before reset() or after the episode ended; call reset()")
-        if not isinstance(actions, Mapping):
+        if type(actions) is not dict and not isinstance(actions, Mapping):
             raise TypeError(f"actions must be a dict[str, array-like], got {type(actions).__name__}")
-        batch_actions = np.zeros((1, self.params.n_robots, 2))
+        batch_actions = np.zeros(self._batch_action_shape)
         fill_actions(actions, self._index, self.agents, batch_actions[0])
         prev = self._world
         self._world = world = step_world(self.params, prev, batch_actions, self._rng)
         terms, reward = rewards.compute_reward_array(self.params, prev, world)
         self._rewards_sum += reward[0]
-        self._trails.append(world.pose[0, :, :2].copy())
+        self._trails.append(world.pose[0, :, :2])  # a view: states are never modified in place
         term = bool(world.terminated[0])
         trunc = bool(world.truncated[0])
         obs = self._observations()

@@ -44,9 +44,10 @@ def fill_actions(actions: Mapping[str, Any], index: Mapping[str, int], live: Seq
     :class:`InvalidActionError` for an action that :func:`validate_action` rejects or for a live
     agent without an action.
     """
+    everyone_live = len(live) == len(index)  # then every known agent is live: no list scan needed
     for agent, action in actions.items():
         row = index.get(agent)
-        if row is None or agent not in live:
+        if row is None or not (everyone_live or agent in live):
             raise UnknownAgentError(f"unknown agent {agent!r}; live agents: {list(live)}")
         if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
             out[row] = action  # fast path; finiteness is checked for all rows below
