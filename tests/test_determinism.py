@@ -73,3 +73,33 @@ def test_pickled_env_reproduces_steps():
     o2 = clone.step(acts)[0]
     for a in o1:
         np.testing.assert_array_equal(o1[a], o2[a])
+
+
+def _batched_rollout(steps: int) -> list[np.ndarray]:
+    from formation_env.vector import BatchedFormationEnv
+
+    venv = BatchedFormationEnv("random", num_worlds=48, max_cycles=40)
+    obs = venv.reset(seed=5)
+    rng = np.random.default_rng(2)
+    trace = [np.asarray(obs)]
+    for _ in range(steps):
+        obs, rew, term, trunc, _ = venv.step(rng.uniform(-1, 1, (48, venv.n_robots, 2)))
+        trace += [np.asarray(obs), np.asarray(rew), np.asarray(term), np.asarray(trunc)]
+    return trace
+
+
+def test_batched_env_does_not_depend_on_the_kernel_thread_count(kernel_threads):
+    """48 random worlds, 90 steps with auto-resets: the 2-thread parallel kernels give the serial result."""
+    from formation_env import kernels
+
+    here = _batched_rollout(90)
+    kernels.set_num_threads(1)
+    try:
+        serial = _batched_rollout(90)
+    finally:
+        kernels.set_num_threads(kernel_threads)
+    assert kernels.num_threads() == kernel_threads
+    for x, y in zip(here, serial):
+        np.testing.assert_array_equal(x, y)
+    ended = [np.logical_or(term, trunc) for term, trunc in zip(here[3::4], here[4::4])]
+    assert sum(int(e.sum()) for e in ended) >= 96  # every world was auto-reset at least twice

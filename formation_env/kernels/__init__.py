@@ -40,27 +40,43 @@ def jit(func: Callable[..., Any]) -> Callable[..., Any]:
     return numba.njit(cache=True, nogil=True, error_model="numpy")(func)
 
 
+class _Builds:
+    """The serial and the (lazily created) parallel dispatcher of one :func:`parallel_jit` kernel."""
+
+    def __init__(self, func: Callable[..., Any]) -> None:
+        self.func = func
+        self.serial = numba.njit(cache=True, nogil=True, error_model="numpy")(func)
+        self._parallel: Any = None
+
+    def current(self) -> Any:
+        """The build that :func:`num_threads` asks for (numba compiles either on its first call)."""
+        if _THREADS[0] == 1:
+            return self.serial
+        if self._parallel is None:
+            self._parallel = numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(
+                _renamed(self.func))
+        return self._parallel
+
+
+_PARALLEL_KERNELS: list[_Builds] = []
+
+
 def parallel_jit(func: Callable[..., Any]) -> Callable[..., Any]:
     """Compile ``func`` twice: serial (used by default) and parallel (``prange`` over threads).
 
-    Returns a dispatcher that calls the parallel build when :func:`num_threads` > 1. The parallel
-    build is compiled lazily, on its first use.
+    The module-level name of the kernel is bound to the build that :func:`num_threads` selects, and
+    :func:`set_num_threads` rebinds it, so a call costs no Python wrapper. Call these kernels
+    through their module (``rays.sense_kernel(...)``), never through a name imported from it.
     """
-    serial = numba.njit(cache=True, nogil=True, error_model="numpy")(func)
-    builds: list[Any] = []
+    builds = _Builds(func)
+    _PARALLEL_KERNELS.append(builds)
+    return builds.current()
 
-    def call(*args: Any) -> Any:
-        if _THREADS[0] > 1:
-            if not builds:
-                builds.append(numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(_renamed(func)))
-            return builds[0](*args)
-        return serial(*args)
 
-    call.serial = serial  # type: ignore[attr-defined]
-    call.__doc__ = func.__doc__
-    call.__name__ = func.__name__
-    call.__wrapped__ = func  # type: ignore[attr-defined]
-    return call
+def _bind_builds() -> None:
+    """Rebind the module-level names of the :func:`parallel_jit` kernels to the selected builds."""
+    for builds in _PARALLEL_KERNELS:
+        builds.func.__globals__[builds.func.__name__] = builds.current()
 
 
 def _renamed(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -102,11 +118,11 @@ def set_num_threads(n: int | None) -> None:
     depend on the thread count.
     """
     if n is None:
-        _THREADS[0] = _default_threads()
-        return
-    if isinstance(n, bool) or int(n) != n or n < 1:
+        n = _default_threads()
+    elif isinstance(n, bool) or int(n) != n or n < 1:
         raise ConfigError(f"num_threads: {n!r} must be an integer >= 1 (or None)")
     n = int(n)
     if n > 1:
         numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
     _THREADS[0] = n
+    _bind_builds()
