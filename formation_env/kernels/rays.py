@@ -187,29 +187,25 @@ def _segment_t(w0x, w0y, w1x, w1y, tnum, dx, dy):  # noqa: ANN001, ANN202
 
 
 @jit
+def _slab(p, d, half):  # noqa: ANN001, ANN202
+    """A ray along one box axis (position p, direction component d) against the slab |x| < half:
+    (entry, exit) ray parameters and False when the ray runs parallel to the slab outside it."""
+    if d != _ZERO:
+        inv = _ONE / d
+        a1 = (-half - p) * inv
+        a2 = (half - p) * inv
+        return min(a1, a2), max(a1, a2), True
+    return -_INF, _INF, -half < p < half
+
+
+@jit
 def _box_t(u, w, c, s, hl, hw, dx, dy):  # noqa: ANN001, ANN202
     """Ray vs box by slabs; (u, w): origin in the box frame, (c, s): the box heading. (distance or inf, axis)."""
-    du = c * dx + s * dy
-    dw = c * dy - s * dx
-    enter_u = -_INF
-    leave_u = _INF
-    if du != _ZERO:
-        inv = _ONE / du
-        a1 = (-hl - u) * inv
-        a2 = (hl - u) * inv
-        enter_u = min(a1, a2)
-        leave_u = max(a1, a2)
-    elif not (-hl < u < hl):
+    enter_u, leave_u, inside_u = _slab(u, c * dx + s * dy, hl)
+    if not inside_u:
         return _INF, 0
-    enter_w = -_INF
-    leave_w = _INF
-    if dw != _ZERO:
-        inv = _ONE / dw
-        a1 = (-hw - w) * inv
-        a2 = (hw - w) * inv
-        enter_w = min(a1, a2)
-        leave_w = max(a1, a2)
-    elif not (-hw < w < hw):
+    enter_w, leave_w, inside_w = _slab(w, c * dy - s * dx, hw)
+    if not inside_w:
         return _INF, 0
     t = max(max(enter_u, enter_w), _ZERO)
     if t <= min(leave_u, leave_w):
