@@ -129,6 +129,15 @@ def _ellipse_t(px, py, cq, ca, sa, ia, ib, dx, dy):  # noqa: ANN001, ANN202
 
 
 @jit
+def _circle_local(circ, b, k, ox, oy):  # noqa: ANN001, ANN202
+    """Circle (b, k) seen from origin o: (wx, wy, cc), w = centre - o, cc = |w|^2 - r^2 (<= 0: o inside;
+    ``circ[..., 2]`` holds r^2)."""
+    wx = circ[b, k, 0] - ox
+    wy = circ[b, k, 1] - oy
+    return wx, wy, wx * wx + wy * wy - circ[b, k, 2]
+
+
+@jit
 def _ellipse_local(ell, b, k, ox, oy):  # noqa: ANN001, ANN202
     """Ellipse (b, k) seen from origin o in its unit-circle frame: (px, py, cq, ca, sa, ia, ib), p = centre - o
     there, cq = |p|^2 - 1 (<= 0: o inside), (ca, sa) its axis direction, (ia, ib) the inverse semi-axes."""
@@ -184,6 +193,16 @@ def _segment_t(w0x, w0y, w1x, w1y, tnum, dx, dy):  # noqa: ANN001, ANN202
     c1 = w1x * dy - w1y * dx
     t = tnum / (c0 - c1)  # inf / NaN when the ray is parallel to the segment
     return t if (c0 * c1 <= _ZERO) & (t >= _ZERO) else _INF
+
+
+@jit
+def _box_local(boxes, bcs, b, j, ox, oy):  # noqa: ANN001, ANN202
+    """Origin o in the frame of robot box (b, j): (u, w, c, s), (c, s) = cos, sin of its heading."""
+    rx = ox - boxes[b, j, 0]
+    ry = oy - boxes[b, j, 1]
+    c = bcs[b, j, 0]
+    s = bcs[b, j, 1]
+    return c * rx + s * ry, c * ry - s * rx, c, s
 
 
 @jit
@@ -309,14 +328,10 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
             for j in range(nrob):
                 if j == n:
                     continue
-                rx = ox - boxes[b, j, 0]
-                ry = oy - boxes[b, j, 1]
-                if _disc_out(-rx, -ry, bcs[b, j, 2], limit, cone, e1x, e1y, e2x, e2y, ux, uy):
+                if _disc_out(boxes[b, j, 0] - ox, boxes[b, j, 1] - oy, bcs[b, j, 2], limit, cone, e1x, e1y, e2x,
+                             e2y, ux, uy):
                     continue
-                c = bcs[b, j, 0]
-                s = bcs[b, j, 1]
-                u = c * rx + s * ry
-                w = c * ry - s * rx
+                u, w, c, s = _box_local(boxes, bcs, b, j, ox, oy)
                 hl = boxes[b, j, 3]
                 hw = boxes[b, j, 4]
                 for r in range(rr):
@@ -325,11 +340,9 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
                         best, ray = t, r
                 limit = min(limit, best)
             for k in range(circ.shape[1]):
-                wx = circ[b, k, 0] - ox
-                wy = circ[b, k, 1] - oy
+                wx, wy, cc = _circle_local(circ, b, k, ox, oy)
                 if _disc_out(wx, wy, circ[b, k, 3], limit, cone, e1x, e1y, e2x, e2y, ux, uy):
                     continue
-                cc = wx * wx + wy * wy - circ[b, k, 2]
                 for r in range(rr):
                     t = _ZERO if cc <= _ZERO else _circle_t(wx, wy, cc, dirs[b, r, 0], dirs[b, r, 1])
                     if t < best or (t == best and r < ray):
@@ -382,11 +395,9 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
             aux = 0
             t_hit = np.inf
             for k in range(circ.shape[1]):
-                wx = circ[b, k, 0] - ox
-                wy = circ[b, k, 1] - oy
+                wx, wy, cc = _circle_local(circ, b, k, ox, oy)
                 if _disc_out(wx, wy, circ[b, k, 3], best, True, dx, dy, dx, dy, dx, dy):
                     continue
-                cc = wx * wx + wy * wy - circ[b, k, 2]
                 t = _ZERO if cc <= _ZERO else _circle_t(wx, wy, cc, dx, dy)
                 if t < t_hit:
                     t_hit, kind, hit = t, 0, k
@@ -414,13 +425,11 @@ def trace_world(b, origins, bore, active, ray_rot, rmax, circ, ell, poly, pbound
             for j in range(nrob):
                 if j == n:
                     continue
-                rx = ox - boxes[b, j, 0]
-                ry = oy - boxes[b, j, 1]
-                if _disc_out(-rx, -ry, bcs[b, j, 2], best, True, dx, dy, dx, dy, dx, dy):
+                if _disc_out(boxes[b, j, 0] - ox, boxes[b, j, 1] - oy, bcs[b, j, 2], best, True, dx, dy, dx, dy, dx,
+                             dy):
                     continue
-                c = bcs[b, j, 0]
-                s = bcs[b, j, 1]
-                t, a = _box_t(c * rx + s * ry, c * ry - s * rx, c, s, boxes[b, j, 3], boxes[b, j, 4], dx, dy)
+                u, w, c, s = _box_local(boxes, bcs, b, j, ox, oy)
+                t, a = _box_t(u, w, c, s, boxes[b, j, 3], boxes[b, j, 4], dx, dy)
                 if t < t_hit:
                     t_hit, kind, hit, aux = t, 4, j, a
             dist[b, n, g] = best
