@@ -185,18 +185,12 @@ class Scene:
         return _clearance_kernel.pack_obstacles(self.circles, self.ellipses, self.polygons, self.segments)
 
     @cached_property
-    def _prep_cache(self) -> dict[type, dict[str, np.ndarray]]:
-        return {}
-
-    def _prepared(self, dtype: type) -> dict[str, np.ndarray]:
-        """Polygon edge data for the clearance code: float64 (B, Kp, V) arrays (``dtype`` is a cache key).
+    def _polygon_edges(self) -> dict[str, np.ndarray]:
+        """Polygon edge data for :func:`points_clearance`: float64 (B, Kp, V) arrays.
 
         ``p_inx, p_iny``: unit inward normal of the edge starting at each vertex (0 on zero-length
         edges, ``p_deg`` True there); ``p_ex, p_ey``: the edge vectors.
         """
-        cache = self._prep_cache
-        if dtype in cache:
-            return cache[dtype]
         poly = self.polygons  # (B, Kp, V, 2)
         nxt = np.roll(poly, -1, axis=2)
         ex, ey = nxt[..., 0] - poly[..., 0], nxt[..., 1] - poly[..., 1]
@@ -206,9 +200,7 @@ class Scene:
         # unit inward normals (CCW polygon: inward is the left normal), 0 on padded edges
         inx = np.where(degenerate, 0.0, -ey / safe)
         iny = np.where(degenerate, 0.0, ex / safe)
-        out = {"p_inx": inx, "p_iny": iny, "p_ex": ex, "p_ey": ey, "p_deg": degenerate}
-        cache[dtype] = out
-        return out
+        return {"p_inx": inx, "p_iny": iny, "p_ex": ex, "p_ey": ey, "p_deg": degenerate}
 
     @cached_property
     def _rays64(self) -> tuple[np.ndarray, ...]:
@@ -639,7 +631,7 @@ def points_clearance(points: np.ndarray, radius: np.ndarray | float, scene: Scen
         d = _point_segment_distance(px, py, sg[..., 0], sg[..., 1], sg[..., 2] - sg[..., 0], sg[..., 3] - sg[..., 1])
         best = np.minimum(best, d.min(axis=-1))
     if scene.polygons.shape[1]:
-        prep = scene._prepared(np.float64)
+        prep = scene._polygon_edges
         vx, vy = scene.polygons[:, None, :, :, 0], scene.polygons[:, None, :, :, 1]  # (B, 1, Kp, V)
         inx, iny = prep["p_inx"][:, None], prep["p_iny"][:, None]
         pex, pey = prep["p_ex"][:, None], prep["p_ey"][:, None]
