@@ -36,7 +36,6 @@ import json
 import math
 import os
 import re
-import sys
 import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -48,6 +47,7 @@ import numpy as np
 
 from formation_env.errors import ConfigError, DependencyNotInstalled
 from formation_env.files import TMP_MARK, atomic_path, atomic_write_text  # noqa: F401 (re-exported)
+from formation_env.progress import Progress
 
 __all__ = [
     "BenchResult", "Cell", "PolicySpec", "RECORD_VERSION", "RESULT_COLUMNS", "atomic_path", "atomic_write_text",
@@ -627,37 +627,6 @@ def _read_cell(path: Path, key: str) -> dict[str, Any] | None:
 
 
 # ----------------------------------------------------------------------------------------------
-# progress
-# ----------------------------------------------------------------------------------------------
-class _Progress:
-    """tqdm on stderr when installed, else one line per finished cell; silent when disabled."""
-
-    def __init__(self, total: int, enabled: bool, desc: str = "bench") -> None:
-        self.total, self.enabled, self.done, self._bar = total, enabled and total > 0, 0, None
-        if self.enabled:
-            try:
-                from tqdm import tqdm
-
-                self._bar = tqdm(total=total, desc=desc, unit="cell", file=sys.stderr, dynamic_ncols=True)
-            except ImportError:
-                self._bar = None
-
-    def update(self, label: str) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        if self._bar is not None:
-            self._bar.set_postfix_str(label[:60], refresh=False)
-            self._bar.update(1)
-        else:
-            print(f"[{self.done}/{self.total}] {label}", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-
-
-# ----------------------------------------------------------------------------------------------
 # the grid runner
 # ----------------------------------------------------------------------------------------------
 BACKENDS = ("process", "serial", "ray")
@@ -823,7 +792,7 @@ def run_bench(out: str | Path, scenarios: Sequence[str], policies: Sequence[str]
     todo = [c for c in cells if c.key not in records]
     ran: list[str] = []
     failed: dict[str, str] = {}
-    bar = _Progress(len(todo), progress)
+    bar = Progress(len(todo), progress, desc="bench", unit="cell")
 
     def on_done(cell: Cell, rec: dict[str, Any]) -> None:
         label = f"{cell.scenario_label} / {cell.policy.label} / seed {cell.seed}"
