@@ -180,7 +180,7 @@ def parallel_env_runner(env: Any, res: CaseResult, read_packets: bool = False) -
 
     Random actions are drawn once from the agents' Box space (pool of ACTION_POOL) outside the timed
     region; the same loop times formation_env and MPE2 so both are measured identically. With
-    ``read_packets`` the loop also reads every agent's ``infos[agent]["packet"]`` after each step
+    ``read_packets`` the loop also reads every agent's sensor packet (``env.packets()``) after each step
     (formation_env fills its packets in on first access; scripted policies read them all). Resets
     are counted in ``res.resets``.
     """
@@ -201,10 +201,10 @@ def parallel_env_runner(env: Any, res: CaseResult, read_packets: bool = False) -
             if not env.agents:
                 env.reset()
                 resets += 1
-            infos = env.step(pool[i % ACTION_POOL])[4]
+            env.step(pool[i % ACTION_POOL])
             if read_packets:
-                for info in infos.values():
-                    info["packet"].sonar_ranges  # noqa: B018 - the first access fills the packet in
+                for packet in env.packets().values():
+                    packet.sonar_ranges  # noqa: B018 - the first access fills the packet in
             i += 1
         counter["i"] = i
         res.resets += resets

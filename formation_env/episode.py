@@ -199,9 +199,10 @@ def run_episode(
     controllers = {a: build_policy(chosen[a], a, params) for a in agents}
 
     obs, infos = env.reset(seed=seed)
+    packets = env.packets()
     policy_rng = np.random.default_rng([seed, 1])
     for a in agents:
-        controllers[a].reset(infos[a]["packet"], np.random.default_rng(policy_rng.integers(2**63)))
+        controllers[a].reset(packets[a], np.random.default_rng(policy_rng.integers(2**63)))
     w = env.world
     rec = {
         k: []
@@ -233,19 +234,19 @@ def run_episode(
     snapshot()
     actions_log, commands_log, rewards_log, status_log, events = [], [], [], [], []
     frames = [env.render()] if record_frames else None
-    final_infos = infos
     models: dict[int, tuple[ModelPolicy, list[str]]] = {}
     for a in agents:
         if isinstance(controllers[a], ModelPolicy):
             models.setdefault(id(controllers[a]), (controllers[a], []))[1].append(a)
     scripted = [a for a in agents if not isinstance(controllers[a], ModelPolicy)]
     while env.agents:
-        actions = {a: controllers[a].act(infos[a]["packet"]) for a in scripted}
+        actions = {a: controllers[a].act(packets[a]) for a in scripted}
         for model, driven in models.values():
             acts = model.act_observations(np.stack([obs[a] for a in driven]))
             actions.update(zip(driven, acts))
         status_log.append({a: controllers[a].status() for a in agents})
         obs, rew, term, trunc, infos = env.step(actions)
+        packets = env.packets()
         w = env.world
         actions_log.append(np.array([actions[a] for a in agents], dtype=np.float64))
         commands_log.append(w.command[0].copy())
@@ -271,12 +272,11 @@ def run_episode(
                         )
                     )
             if changed:  # packets and observations must show the new leader/reference
-                infos = {a: {**infos[a], "packet": p} for a, p in env.packets().items()}
+                packets = env.packets()
                 obs = env.observe()
         snapshot()
         if record_frames and (len(actions_log) % frame_every == 0 or not env.agents):
             frames.append(env.render())
-        final_infos = infos
     env.close()
     log = EpisodeLog(
         agents=tuple(agents),
@@ -288,10 +288,11 @@ def run_episode(
         status=status_log,
         events=events,
     )
-    summary = dict(final_infos[agents[0]]["metrics"])
+    final = env.episode_metrics()
+    summary = dict(final[agents[0]])
     summary.pop("return", None)
     summary.pop("return_metric", None)
-    summary["returns"] = {a: float(final_infos[a]["metrics"]["return"]) for a in agents}
+    summary["returns"] = {a: float(final[a]["return"]) for a in agents}
     summary["policies"] = {a: getattr(controllers[a], "name", type(controllers[a]).__name__) for a in agents}
     summary["seed"] = seed
     summary["scenario"] = cfg.name

@@ -28,6 +28,14 @@ from formation_env.world import (
 
 RENDER_MODES = ("human", "rgb_array")
 
+PRIVILEGED_INFO_KEYS: tuple[str, ...] = ("true_x", "true_y", "true_theta")
+"""The ground-truth pose in every agent's infos [m, m, rad] (logging and plots only)."""
+
+INFO_KEYS: tuple[str, ...] = (
+    *(f"reward_{t}" for t in rewards.TERM_NAMES), *metrics.STEP_METRIC_NAMES, "return", *PRIVILEGED_INFO_KEYS
+)
+"""The keys of every agent's infos (each a Python float), in order; ``packet`` is added with ``info_packets``."""
+
 
 class FormationParallelEnv(ParallelEnv):
     """Leader-follower formation control of sonar-equipped unicycle robots (PettingZoo Parallel API).
@@ -57,26 +65,37 @@ class FormationParallelEnv(ParallelEnv):
     leader           7      (opt., needs communication) leader broadcast relative to own estimate
     ===============  =====  ===============================================================
 
-    L = ``observation.position_scale`` (default the arena diagonal, m). The sensor packet the
-    vector is built from is in ``infos[agent]["packet"]`` (:class:`~formation_env.types.SensorPacket`)
-    for scripted policies; ground truth is only in ``infos[agent]["privileged"]``.
+    L = ``observation.position_scale`` (default the arena diagonal, m). The sensor packets the
+    vectors are built from (:class:`~formation_env.types.SensorPacket`, for scripted policies) come
+    from :meth:`packets`, or in ``infos[agent]["packet"]`` with ``info_packets=True``.
+
+    **Infos** (every agent, at reset and every step, the same keys :data:`INFO_KEYS`, each a
+    Python float, so PettingZoo's seed tests and TorchRL's ``PettingZooWrapper`` can compare and
+    stack them): ``reward_<term>`` for each reward term (0 at reset; they sum to the step reward),
+    the running metrics ``max_abs_pair_error`` (worst |Delta l| now, m), ``mde`` (RMS, m), ``max``
+    (m), ``collisions`` (events so far), ``min_clearance`` (m), the agent's running ``return`` and,
+    privileged (for logging and plots only; no policy reads it), its true pose ``true_x``,
+    ``true_y`` [m] and ``true_theta`` [rad].
 
     **Rewards** (see :mod:`formation_env.rewards`): a follower's return with shaping off equals
     -(w_mde * MDE_sq + w_max * MAX) over the pairs it is responsible for, minus collision penalties
     (MDE normalised by the fixed horizon max_cycles * dt). The leader earns goal progress, minus
-    trajectory tracking error and collision penalties. ``infos[agent]["reward_terms"]`` holds the
+    trajectory tracking error and collision penalties. ``infos[agent]["reward_<term>"]`` hold the
     named terms summing to the reward.
 
     **Episode end**: a collision (``collision: terminate``) or reaching the goal
     (``task.terminate_on_goal``) terminates all agents; ``max_cycles`` or the end of the leader's
-    trajectory truncates all agents. ``agents`` is then empty; the final ``infos[agent]["metrics"]``
-    holds the episode summary (``mde`` RMS m, ``mde_sq`` m^2, ``max`` m, ``collisions``, ...).
+    trajectory truncates all agents. ``agents`` is then empty; the last infos hold the episode's
+    final ``mde``, ``max``, ``collisions`` and ``return``, and :meth:`episode_metrics` the full
+    summary (``mde`` RMS m, ``mde_sq`` m^2, ``max`` m, pair matrices, ``goal_reached``, ...).
     ``step`` before ``reset`` or after the end raises :class:`ResetNeededError`.
 
     **Arguments**: ``scenario`` — packaged name (``formation_env.list_scenarios()``), YAML path,
     mapping or ScenarioConfig; ``render_mode`` — None, ``"rgb_array"`` or ``"human"``;
-    ``**overrides`` — validated scenario overrides (``max_cycles``, ``n_followers``,
-    ``pose_source``, ``noise_scale``, ``sonar={...}``, ...).
+    ``info_packets`` — also put each agent's :class:`~formation_env.types.SensorPacket` in
+    ``infos[agent]["packet"]`` (off by default: a packet holds arrays, which PettingZoo's seed test
+    and TorchRL cannot compare or stack); ``**overrides`` — validated scenario overrides
+    (``max_cycles``, ``n_followers``, ``pose_source``, ``noise_scale``, ``sonar={...}``, ...).
 
     **Version history**: v0 — initial release.
     """
@@ -84,12 +103,13 @@ class FormationParallelEnv(ParallelEnv):
     metadata = {"name": "formation_v0", "render_modes": list(RENDER_MODES), "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, scenario: str | Path | Mapping[str, Any] | ScenarioConfig = "fujimori2018_large_obstacle",
-                 render_mode: str | None = None, **overrides: Any) -> None:
+                 render_mode: str | None = None, info_packets: bool = False, **overrides: Any) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
         self.config = load_scenario(scenario, **overrides)
         self.params: WorldParams = compile_world(self.config)
         self.render_mode = render_mode
+        self.info_packets = bool(info_packets)
         self.possible_agents = list(self.params.agents)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -159,11 +179,6 @@ class FormationParallelEnv(ParallelEnv):
         terminations = dict.fromkeys(self.possible_agents, term)
         truncations = dict.fromkeys(self.possible_agents, trunc)
         if term or trunc:
-            summary = metrics.episode_summary(self.params, self._world, 0)
-            ret_metric = rewards.metric_return(self.params, self._world)[0]
-            for i, a in enumerate(self.possible_agents):
-                infos[a]["metrics"] = {**summary, "return": float(self._rewards_sum[i]),
-                                       "return_metric": float(ret_metric[i])}
             self._done = True
             self.agents = []
         if self.render_mode == "human":
@@ -216,8 +231,21 @@ class FormationParallelEnv(ParallelEnv):
         return self._world
 
     def packets(self) -> dict[str, SensorPacket]:
-        """Current sensor packets of all robots (also in ``infos[agent]["packet"]``)."""
+        """Current sensor packets of all robots (also in ``infos[agent]["packet"]`` with ``info_packets``)."""
         return build_packets(self.params, self.world, 0)
+
+    def episode_metrics(self) -> dict[str, dict[str, Any]]:
+        """Per agent, the episode summary so far (final once the episode has ended).
+
+        :func:`formation_env.metrics.episode_summary` (``mde`` RMS m, ``mde_sq`` m^2, ``max`` m, the
+        (N, N) pair matrices, ``collisions``, ``goal_reached``, ``time_to_goal`` s, ``steps`` ...)
+        plus the agent's ``return`` and ``return_metric`` (the return with shaping, goal and
+        tracking terms left out: -(w_mde * MDE_sq + w_max * MAX) minus collision penalties).
+        """
+        summary = metrics.episode_summary(self.params, self.world, 0)
+        ret_metric = rewards.metric_return(self.params, self.world)[0]
+        return {a: {**summary, "return": float(self._rewards_sum[i]), "return_metric": float(ret_metric[i])}
+                for i, a in enumerate(self.possible_agents)}
 
     def observe(self) -> dict[str, np.ndarray]:
         """Current observations of all agents (what the last ``step``/``reset`` returned, refreshed)."""
@@ -237,18 +265,20 @@ class FormationParallelEnv(ParallelEnv):
         return dict(zip(self.possible_agents, build_observations(self.params, self._world, self.layout)[0]))
 
     def _infos(self, terms: np.ndarray | None) -> dict[str, dict]:
-        """Per agent: ``packet``, ``privileged`` (true pose), ``step_metrics`` and, after a step,
-        ``reward_terms`` (terms: the (7, 1, N) array of :func:`rewards.compute_reward_array`)."""
+        """Per agent the flat float infos of :data:`INFO_KEYS` (terms: the (7, 1, N) array of
+        :func:`rewards.compute_reward_array`, None at reset) and, with ``info_packets``, ``packet``."""
         w = self._world
-        packets = build_packets(self.params, w, 0)
-        current = metrics.world_step_metrics(self.params, w, 0)
-        true_pose = list(w.pose[0].copy())
-        per_agent = terms[:, 0, :].T.tolist() if terms is not None else None
+        n = self.params.n_robots
+        current = list(metrics.world_step_metrics(self.params, w, 0).values())
+        per_agent = terms[:, 0, :].T.tolist() if terms is not None else [[0.0] * len(rewards.TERM_NAMES)] * n
+        true_pose = w.pose[0].tolist()
+        returns = self._rewards_sum.tolist()
+        packets = build_packets(self.params, w, 0) if self.info_packets else None
         infos = {}
         for i, a in enumerate(self.possible_agents):
-            info = {"packet": packets[a], "privileged": {"true_pose": true_pose[i]}, "step_metrics": current}
-            if per_agent is not None:
-                info["reward_terms"] = dict(zip(rewards.TERM_NAMES, per_agent[i]))
+            info = dict(zip(INFO_KEYS, (*per_agent[i], *current, returns[i], *true_pose[i])))
+            if packets is not None:
+                info["packet"] = packets[a]
             infos[a] = info
         return infos
 

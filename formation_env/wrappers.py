@@ -50,6 +50,7 @@ from formation_env.episode import build_policy, scripted_policy_names
 from formation_env.errors import ConfigError, ResetNeededError, UnknownAgentError
 from formation_env.kinematics import wrap_angle
 from formation_env.observations import build_observations, build_packets
+from formation_env.pettingzoo_env import PRIVILEGED_INFO_KEYS
 from formation_env.policies import Policy
 from formation_env.types import FormationChange
 from formation_env.world import WorldParams, WorldState, apply_formation_change, reference_states
@@ -296,16 +297,18 @@ class FollowerEnv(gymnasium.Env):
         render_mode: None, ``"rgb_array"`` or ``"human"``.
         info_packets: put the learning agent's :class:`~formation_env.types.SensorPacket` in
             ``info["packet"]`` (off by default: packets hold arrays, which Gymnasium's checker
-            cannot compare).
+            cannot compare; :meth:`packets` returns them at any time).
         **overrides: validated scenario overrides (``max_cycles``, ``observation={...}``, ...).
 
     Spaces: observation ``Box(low, high, (D,), float32)`` of the env's layout; action
     ``Box(-1, 1, (2,), float32)`` (normalised v, omega).
 
     Reward: ``rewards[agent]`` of :class:`formation_env.pettingzoo_env.FormationParallelEnv` for the same
-    joint action. ``info``: ``reward_terms`` (named terms summing to the reward),
-    ``step_metrics`` (running MDE/MAX, m) and, at the last step, ``metrics`` (episode summary,
-    ``mde`` RMS m, ``max`` m, ``collisions`` ...) and ``is_success`` (:func:`episode_success`).
+    joint action. ``info``: the parallel env's flat float infos of the learning agent less its
+    true pose (``reward_<term>`` summing to the reward, running ``mde`` / ``max`` [m],
+    ``collisions``, ``min_clearance`` [m], ``return``) and, at the last step, ``metrics`` (the
+    episode summary of :meth:`~formation_env.pettingzoo_env.FormationParallelEnv.episode_metrics`)
+    and ``is_success`` (:func:`episode_success`).
 
     Seeding: ``reset(seed=s)`` seeds the world exactly like ``formation_env.run_episode(...,
     seed=s)`` and the scripted policies' generators with the same ``[s, 1]`` stream, so replacing
@@ -344,7 +347,7 @@ class FollowerEnv(gymnasium.Env):
         specs = scripted_policy_names(cfg, self.agents, self.scripted, policies, leader_policy)
         self.controllers: dict[str, Policy] = {a: build_policy(s, a, params) for a, s in specs.items()}
         self._policy_rng: np.random.Generator | None = None
-        self._infos: dict[str, dict] | None = None
+        self._packets: dict[str, Any] | None = None
 
     @property
     def params(self) -> WorldParams:
@@ -359,17 +362,18 @@ class FollowerEnv(gymnasium.Env):
         if seed is not None:
             self._policy_rng = np.random.default_rng([seed, 1])
         obs, infos = self.env.reset(seed=seed, options=options)
+        packets = self.env.packets()
         seeds = self._policy_rng.integers(2**63, size=len(self.agents))  # one per agent, as run_episode
         for k, a in enumerate(self.agents):
             if a in self.controllers:
-                self.controllers[a].reset(infos[a]["packet"], np.random.default_rng(int(seeds[k])))
-        self._infos = infos
-        return obs[self.agent], self._info(infos[self.agent])
+                self.controllers[a].reset(packets[a], np.random.default_rng(int(seeds[k])))
+        self._packets = packets
+        return obs[self.agent], self._info(infos[self.agent], packets)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        if self._infos is None or not self.env.agents:
+        if self._packets is None or not self.env.agents:
             raise ResetNeededError("step() called before reset() or after the episode ended; call reset()")
-        actions = {a: self.controllers[a].act(self._infos[a]["packet"]) for a in self.scripted}
+        actions = {a: self.controllers[a].act(self._packets[a]) for a in self.scripted}
         actions[self.agent] = action
         obs, rew, term, trunc, infos = self.env.step(actions)
         if self.env.agents:
@@ -380,22 +384,26 @@ class FollowerEnv(gymnasium.Env):
                     self.env.set_formation(change)
                     changed = True
             if changed:  # packets and the learner's observation show the new leader/reference
-                infos = {a: {**infos[a], "packet": p} for a, p in self.env.packets().items()}
                 i = self.agents.index(self.agent)
                 obs = {self.agent: build_observations(self.params, self.env.world, self.env.layout)[0, i]}
-        self._infos = infos
-        info = self._info(infos[self.agent])
+        self._packets = packets = self.env.packets()
+        info = self._info(infos[self.agent], packets)
         done = term[self.agent] or trunc[self.agent]
         if done:
+            info["metrics"] = self.env.episode_metrics()[self.agent]
             info["is_success"] = episode_success(info["metrics"], self.params.config.task.goal is not None)
-            self._infos = None
+            self._packets = None
         return obs[self.agent], float(rew[self.agent]), bool(term[self.agent]), bool(trunc[self.agent]), info
 
-    def _info(self, info: dict) -> dict:
-        out = {k: v for k, v in info.items() if k not in ("packet", "privileged")}
+    def _info(self, info: dict, packets: dict[str, Any]) -> dict:
+        out = {k: v for k, v in info.items() if k not in PRIVILEGED_INFO_KEYS}
         if self.info_packets:
-            out["packet"] = info["packet"]
+            out["packet"] = packets[self.agent]
         return out
+
+    def packets(self) -> dict[str, Any]:
+        """Current sensor packets of all robots (:meth:`FormationParallelEnv.packets`)."""
+        return self.env.packets()
 
     def render(self) -> np.ndarray | None:
         return self.env.render()

@@ -59,8 +59,10 @@ def test_different_seeds_differ_and_reset_sequence_reproducible():
 
 def test_noiseless_readings_do_not_depend_on_seed():
     env = formation_env.parallel_env("fujimori2018_large_obstacle", noise_scale=0.0)
-    r1 = env.reset(seed=1)[1]["follower_0"]["packet"].sonar_ranges
-    r2 = env.reset(seed=2)[1]["follower_0"]["packet"].sonar_ranges
+    env.reset(seed=1)
+    r1 = env.packets()["follower_0"].sonar_ranges
+    env.reset(seed=2)
+    r2 = env.packets()["follower_0"].sonar_ranges
     np.testing.assert_array_equal(r1, r2)
 
 

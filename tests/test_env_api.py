@@ -9,12 +9,13 @@ import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test, seed_test
 from pettingzoo.test.state_test import state_test
 
 import formation_env
 from formation_env import formation_v0
 from formation_env.errors import InvalidActionError, ResetNeededError, UnknownAgentError
+from formation_env.pettingzoo_env import INFO_KEYS
 
 COMBOS = [
     ("fujimori2018_large_obstacle", {}),
@@ -36,15 +37,47 @@ def test_aec_api(scenario, kw):
     api_test(formation_env.env(scenario, **kw), num_cycles=100)
 
 
-def test_max_cycles_render_state():
-    # max_cycles_test samples unseeded random actions; in the default Fujimori Triangle (5 cm gaps)
-    # a random action can collide within 4 steps and end the episode early, so use a spread formation
-    wide = types.SimpleNamespace(
-        parallel_env=functools.partial(formation_v0.parallel_env, "recker2020_lissajous6"),
-        env=functools.partial(formation_v0.env, "recker2020_lissajous6"),
+SCENARIOS = formation_env.list_scenarios()
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_pettingzoo_seed_tests(scenario):
+    """PettingZoo's own determinism checks (they compare infos with ==, so infos must be flat)."""
+    parallel_seed_test(functools.partial(formation_env.parallel_env, scenario, max_cycles=60), num_cycles=150)
+    seed_test(functools.partial(formation_env.env, scenario, max_cycles=40), num_cycles=150)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_max_cycles_and_render_tests_on_every_scenario(scenario):
+    # max_cycles_test samples unseeded random actions for 4 steps; a collision can end an episode
+    # early only where formation gaps are a few cm (Fujimori's Triangle): collisions are counted there
+    kw = {"collision": "count"} if scenario.startswith("fujimori") else {}
+    mod = types.SimpleNamespace(
+        parallel_env=functools.partial(formation_v0.parallel_env, scenario, **kw),
+        env=functools.partial(formation_v0.env, scenario, **kw),
     )
-    max_cycles_test(wide)
-    render_test(lambda render_mode=None: formation_env.env("random", render_mode=render_mode))
+    max_cycles_test(mod)
+    render_test(lambda render_mode=None: formation_env.env(scenario, render_mode=render_mode, max_cycles=20))
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_infos_are_flat_floats_with_fixed_keys(scenario):
+    env = formation_env.parallel_env(scenario, max_cycles=30)
+    _, infos = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    seen = [infos]
+    while env.agents:
+        seen.append(env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})[4])
+    for infos in seen:
+        assert set(infos) == set(env.possible_agents)
+        for info in infos.values():
+            assert tuple(info) == INFO_KEYS
+            assert all(type(v) is float for v in info.values()), info
+    assert seen[0]["follower_0"]["reward_mde"] == 0.0 and seen[0]["follower_0"]["return"] == 0.0
+    assert "packet" in formation_env.parallel_env(scenario, info_packets=True).reset(seed=0)[1]["leader_0"]
+
+
+def test_state_test():
     state_test(formation_env.env("random"), formation_env.parallel_env("random"))
 
 
@@ -88,10 +121,11 @@ def test_episode_end_and_reset_needed():
         obs, rew, term, trunc, infos = env.step({a: np.zeros(2) for a in env.agents})
     assert all(trunc.values()) and not any(term.values())
     assert env.agents == []
-    m = infos["follower_0"]["metrics"]
+    m = env.episode_metrics()["follower_0"]
     for key in ("mde", "mde_sq", "max", "collisions", "mde_matrix", "max_matrix", "episode_time"):
         assert key in m
     assert m["steps"] == 3
+    assert infos["follower_0"]["mde"] == pytest.approx(m["mde"], rel=1e-12) and infos["follower_0"]["max"] == m["max"]
     with pytest.raises(ResetNeededError, match="after the episode ended"):
         env.step({a: np.zeros(2) for a in env.possible_agents})
     env.reset()
@@ -119,8 +153,9 @@ def test_collision_terminates_all_with_penalty():
         if any(term.values()):
             break
     assert all(term.values())
-    assert infos["leader_0"]["metrics"]["obstacle_collisions"] >= 1
-    assert min(infos[a]["reward_terms"]["collision"] for a in infos) == -1.0
+    assert env.episode_metrics()["leader_0"]["obstacle_collisions"] >= 1
+    assert infos["leader_0"]["collisions"] >= 1
+    assert min(infos[a]["reward_collision"] for a in infos) == -1.0
 
 
 def test_bad_actions_rejected_with_pinned_messages():
@@ -194,7 +229,7 @@ def test_rgb_array_render_headless():
 
 
 def test_packet_in_infos_matches_observation():
-    env = formation_env.parallel_env("fujimori2018_large_obstacle")
+    env = formation_env.parallel_env("fujimori2018_large_obstacle", info_packets=True)
     obs, infos = env.reset(seed=0)
     p = infos["follower_0"]["packet"]
     assert p.leader == "leader_0" and p.leader_broadcast is None  # Fujimori: no communication
@@ -204,8 +239,8 @@ def test_packet_in_infos_matches_observation():
     sl = env.layout.slices["sonar_ranges"]
     np.testing.assert_allclose(obs["follower_0"][sl][:7], p.sonar_ranges / p.range_max, rtol=1e-6)
     assert obs["follower_0"][sl][7] == 0.0  # padding
-    assert "true_pose" in infos["follower_0"]["privileged"]
-    r = formation_env.parallel_env("recker2020_lissajous6")
+    assert infos["follower_0"]["true_x"] == env.world.pose[0, 1, 0]
+    r = formation_env.parallel_env("recker2020_lissajous6", info_packets=True)
     _, infos = r.reset(seed=0)
     b = infos["follower_2"]["packet"].leader_broadcast
     assert b.agent == "leader_0" and b.reference is not None
@@ -219,7 +254,7 @@ def _packet_values(packet: formation_env.SensorPacket) -> dict:
 def test_deferred_packets_read_the_state_of_their_step():
     """Packets are filled in on first access: one read steps later equals one read at once, and
     copies, pickles, ==, repr and asdict all see the complete packet."""
-    env = formation_env.parallel_env("recker2020_lissajous6")
+    env = formation_env.parallel_env("recker2020_lissajous6", info_packets=True)
     _, infos = env.reset(seed=3)
     rng = np.random.default_rng(0)
     early = infos["follower_2"]["packet"]

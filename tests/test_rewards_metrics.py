@@ -8,6 +8,7 @@ import pytest
 import formation_env
 from formation_env.config import load_scenario
 from formation_env.metrics import episode_summary
+from formation_env.rewards import TERM_NAMES
 from formation_env.world import compile_world, reset_world, step_world
 
 
@@ -23,9 +24,10 @@ def test_return_equals_minus_metric_on_random_rollouts(pairs, seed):
         _, rew, _, _, infos = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
         for a, r in rew.items():
             total[a] += r
-            assert sum(infos[a]["reward_terms"].values()) == pytest.approx(r, abs=1e-12)
+            assert sum(infos[a][f"reward_{t}"] for t in TERM_NAMES) == pytest.approx(r, abs=1e-12)
     for a in env.possible_agents[1:]:
-        m = infos[a]["metrics"]
+        m = env.episode_metrics()[a]
+        assert infos[a]["return"] == pytest.approx(total[a], rel=1e-12, abs=1e-15)
         assert total[a] == pytest.approx(m["return_metric"], rel=1e-9, abs=1e-12)
         assert m["return_metric"] < 0
 
@@ -45,7 +47,7 @@ def test_follower_return_is_exactly_minus_pair_mde_and_max():
     dt, horizon = env.params.dt, env.params.horizon
     expected = -(2.0 * np.sum(dl**2) * dt / horizon + 1.0 * np.max(np.abs(dl)))
     assert ret == pytest.approx(expected, rel=1e-12)
-    m = infos["follower_0"]["metrics"]
+    m = env.episode_metrics()["follower_0"]
     assert m["max_matrix"][0][1] == pytest.approx(np.max(np.abs(dl)))
     assert m["mde_sq_matrix"][0][1] == pytest.approx(np.mean(dl**2))
     assert m["mde_matrix"][0][1] == pytest.approx(np.sqrt(np.mean(dl**2)))

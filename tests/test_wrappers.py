@@ -85,19 +85,21 @@ def test_follower_env_reward_and_obs_equal_the_pettingzoo_env():
     seeds = np.random.default_rng([seed, 1]).integers(2**63, size=len(agents))
     for k, a in enumerate(agents):
         if a in pols:
-            pols[a].reset(infos[a]["packet"], np.random.default_rng(int(seeds[k])))
+            pols[a].reset(penv.packets()[a], np.random.default_rng(int(seeds[k])))
     rng = np.random.default_rng(0)
     for _t in range(steps):
         a = _random_actions(rng, (2,))
-        actions = {ag: p.act(infos[ag]["packet"]) for ag, p in pols.items()}
+        packets = penv.packets()
+        actions = {ag: p.act(packets[ag]) for ag, p in pols.items()}
         actions["follower_2"] = a
         obs_p, rew_p, term_p, trunc_p, infos = penv.step(actions)
         obs_f, rew_f, term_f, trunc_f, info_f = fenv.step(a)
         assert rew_f == rew_p["follower_2"]  # exact, float64
         np.testing.assert_array_equal(obs_f, obs_p["follower_2"])
         assert (term_f, trunc_f) == (term_p["follower_2"], trunc_p["follower_2"])
-        assert info_f["reward_terms"] == infos["follower_2"]["reward_terms"]
-    assert trunc_f and info_f["metrics"]["mde"] == infos["follower_2"]["metrics"]["mde"]
+        shared = {k: v for k, v in infos["follower_2"].items() if not k.startswith("true_")}
+        assert {k: info_f[k] for k in shared} == shared and "true_x" not in info_f
+    assert trunc_f and info_f["metrics"]["mde"] == penv.episode_metrics()["follower_2"]["mde"]
     assert info_f["is_success"] is True
     with pytest.raises(ResetNeededError):
         fenv.step(np.zeros(2, np.float32))
@@ -240,13 +242,13 @@ def test_vec_env_rows_and_rewards_equal_the_pettingzoo_env_for_one_world():
     obs_p, infos = penv.reset(seed=seed)
     np.testing.assert_array_equal(obs_v, np.stack([obs_p[a] for a in venv.row_agents]))
     leader = make("trajectory-leader")
-    leader.reset(infos["leader_0"]["packet"], np.random.default_rng(0))
+    leader.reset(penv.packets()["leader_0"], np.random.default_rng(0))
     rng = np.random.default_rng(1)
     for t in range(steps):
         act = _random_actions(rng, (5, 2))
         obs_v, rew_v, done_v, info_v = venv.step(act)
         actions = {a: act[k] for k, a in enumerate(venv.row_agents)}
-        actions["leader_0"] = leader.act(infos["leader_0"]["packet"])
+        actions["leader_0"] = leader.act(penv.packets()["leader_0"])
         obs_p, rew_p, term, trunc, infos = penv.step(actions)
         expected = np.array([rew_p[a] for a in venv.row_agents], dtype=np.float32)
         np.testing.assert_allclose(rew_v, expected, rtol=1e-6, atol=1e-12)
@@ -258,8 +260,8 @@ def test_vec_env_rows_and_rewards_equal_the_pettingzoo_env_for_one_world():
         np.testing.assert_allclose(info_v[k]["terminal_observation"], obs_p[a], atol=1e-6)
         assert info_v[k]["TimeLimit.truncated"] is True
         assert info_v[k]["episode"]["l"] == steps
-        assert info_v[k]["episode"]["r"] == pytest.approx(infos[a]["metrics"]["return"], rel=1e-6)
-        assert info_v[k]["metrics"]["mde"] == pytest.approx(infos[a]["metrics"]["mde"], rel=1e-9)
+        assert info_v[k]["episode"]["r"] == pytest.approx(infos[a]["return"], rel=1e-6)
+        assert info_v[k]["metrics"]["mde"] == pytest.approx(penv.episode_metrics()[a]["mde"], rel=1e-9)
 
 
 def test_vec_env_per_world_scripted_followers_match_the_follower_env():
