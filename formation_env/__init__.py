@@ -9,10 +9,15 @@ Quick use::
 The simulation core (``world``, ``kinematics``, ``geometry``, ``sonar``, ``odometry``,
 ``formation``, ``metrics``, ``rewards``, ``observations``) imports no RL library; the env shell
 uses PettingZoo/Gymnasium; SB3/torch are optional extras (``pip install formation-env[rl]``).
+
+Submodules (:data:`SUBMODULES`: ``formation_env.vector``, ``.wrappers``, ``.formation_v0``,
+``.torchrl``, ...) are attributes of the package, imported on first access, so ``import
+formation_env`` itself stays light (no torch, no SB3).
 """
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 from formation_env.config import ScenarioConfig, list_scenarios, load_scenario
@@ -55,6 +60,25 @@ __all__ = [
     "run_episode",
     "__version__",
 ]
+
+SUBMODULES: tuple[str, ...] = (
+    "bench", "benchmarl", "cli", "config", "episode", "errors", "files", "formation", "formation_v0", "geometry",
+    "gym_registration", "kinematics", "metrics", "observations", "odometry", "pettingzoo_env", "planning",
+    "policies", "progress", "render", "report", "rewards", "robots", "sonar", "torchrl", "trajectories", "types",
+    "validation", "vector", "world", "wrappers",
+)
+"""Submodules reachable as ``formation_env.<name>`` without importing them first (lazily)."""
+
+
+def __getattr__(name: str) -> Any:
+    """Import a submodule of :data:`SUBMODULES` on first attribute access (PEP 562)."""
+    if name in SUBMODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *SUBMODULES})
 
 
 def parallel_env(
