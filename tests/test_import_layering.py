@@ -37,3 +37,24 @@ def test_gymnasium_ids_registered_on_import():
     out = _run("import formation_env, gymnasium; print('formation_env/Follower-v0' in gymnasium.registry)")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "True"
+
+
+def test_readme_submodules_are_attributes_and_load_lazily():
+    """``formation_env.vector`` etc. work after a bare ``import formation_env`` (PEP 562 __getattr__),
+    and importing the package loads neither torch nor SB3 nor those submodules."""
+    code = (
+        "import sys, formation_env\n"
+        "heavy = [m for m in ('torch', 'stable_baselines3', 'torchrl', 'formation_env.wrappers',"
+        " 'formation_env.vector', 'formation_env.render') if m in sys.modules]\n"
+        "print(heavy)\n"
+        "print(formation_env.vector.BatchedFormationEnv.__name__, formation_env.wrappers.FollowerEnv.__name__,"
+        " formation_env.formation_v0.parallel_env is formation_env.parallel_env,"
+        " formation_env.render.Renderer.__name__, 'torch' in sys.modules)\n"
+        "try:\n    formation_env.not_a_module\nexcept AttributeError as e:\n    print(e)\n"
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == "[]"
+    assert lines[1] == "BatchedFormationEnv FollowerEnv True Renderer False"
+    assert lines[2] == "module 'formation_env' has no attribute 'not_a_module'"

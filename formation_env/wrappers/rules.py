@@ -1,0 +1,200 @@
+"""Vectorised scripted rules and :class:`ScriptedAgents`, the non-learning agents of the batched views."""
+
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from formation_env.episode import build_policy
+from formation_env.errors import ConfigError
+from formation_env.kinematics import wrap_angle
+from formation_env.observations import build_packets
+from formation_env.policies import Policy
+from formation_env.types import FormationChange
+from formation_env.world import WorldParams, WorldState, reference_states
+
+# --------------------------------------------------------------------------------------------
+# vectorised scripted rules (exact array versions of stateless registered policies)
+# --------------------------------------------------------------------------------------------
+Rule = Callable[[WorldParams, WorldState, int], np.ndarray]
+
+
+def _normalise(params: WorldParams, i: int, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Array version of ``normalise_command`` after the policies' clamp: (B,) v, omega -> (B, 2) float32."""
+    vmax, wmax = float(params.v_max[i]), float(params.omega_max[i])
+    v = np.clip(np.nan_to_num(v), -vmax, vmax)
+    w = np.clip(np.nan_to_num(w), -wmax, wmax)
+    action = np.stack([v / vmax, w / wmax], -1)
+    action = np.nan_to_num(action, nan=0.0, posinf=1.0, neginf=-1.0)
+    return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+def _trajectory_leader_rule(policy: Any) -> Rule:
+    from formation_env.policies.cartesian import body_frame_error, kanayama_command
+
+    gains, scaled = policy.gains, policy.scale_heading_gain
+
+    def rule(params: WorldParams, state: WorldState, i: int) -> np.ndarray:
+        batch = state.batch
+        ref = reference_states(params, state.step * params.dt) if i == 0 else None
+        if ref is None:  # only the formation leader gets a reference in its packet
+            return np.zeros((batch, 2), dtype=np.float32)
+        err = body_frame_error(state.estimator.estimate[:, i], ref["pose"])
+        cmd = kanayama_command(err, ref["speed"], ref["omega"], gains, scaled)
+        return _normalise(params, i, cmd[:, 0], cmd[:, 1])
+
+    return rule
+
+
+def _goal_seeker_rule(policy: Any) -> Rule:
+    p = policy
+
+    def rule(params: WorldParams, state: WorldState, i: int) -> np.ndarray:
+        batch = state.batch
+        model = params.models[i]
+        has_goal = np.all(np.isfinite(state.goal), -1)
+        goal = np.where(has_goal[:, None], state.goal, 0.0)
+        est = state.estimator.estimate[:, i]
+        dx, dy = goal[:, 0] - est[:, 0], goal[:, 1] - est[:, 1]
+        dist = np.hypot(dx, dy)
+        err = wrap_angle(np.arctan2(dy, dx) - est[:, 2])
+        s = state.sonar_ranges[:, i, : model.n_sonars]
+        phi = np.asarray(model.sonar_angles, dtype=np.float64)
+        push = np.clip((p.avoid_distance - s) / p.avoid_distance, 0.0, 1.0)
+        side = np.where(np.abs(phi) < 1e-6, 1.0, np.sign(phi))
+        omega = p.k_heading * err + p.k_avoid * np.sum(-side * push, -1)
+        front = np.abs(phi) <= p.front_half_angle
+        closest = s[:, front].min(-1) if front.any() else np.full(batch, float(params.sonar.range_max[i]))
+        v = min(p.cruise_speed, float(params.v_max[i])) * np.maximum(0.0, np.cos(err))
+        v = v * np.clip((closest - 0.25) / max(p.avoid_distance - 0.25, 1e-6), 0.2, 1.0)
+        v = v * np.clip(dist / p.slow_radius, 0.2, 1.0)
+        stop = ~has_goal | (dist <= params.config.task.goal_tolerance)
+        return _normalise(params, i, np.where(stop, 0.0, v), np.where(stop, 0.0, omega))
+
+    return rule
+
+
+def _idle_rule(policy: Any) -> Rule:
+    def rule(params: WorldParams, state: WorldState, i: int) -> np.ndarray:
+        return np.zeros((state.batch, 2), dtype=np.float32)
+
+    return rule
+
+
+#: policy name -> builder(policy instance) -> vectorised rule ``(params, state, robot index) -> (B, 2)``.
+#: Each rule reproduces the registered (stateless) policy's ``act`` on the robot's sensor packet.
+VECTORISED_RULES: dict[str, Callable[[Any], Rule]] = {
+    "trajectory-leader": _trajectory_leader_rule,
+    "goal-seeker": _goal_seeker_rule,
+    "idle": _idle_rule,
+}
+
+
+class ScriptedAgents:
+    """Drives the scripted (non-learning) robots of B worlds of one scenario.
+
+    Args:
+        params: the compiled scenario.
+        specs: agent id -> registered policy name (or ``"idle"``: zero action).
+        policy_params: keyword arguments per agent id or per policy name.
+        mode: ``"auto"`` (vectorised rule where :data:`VECTORISED_RULES` has one, else per world),
+            ``"vectorised"`` (raise if a policy has no rule) or ``"per_world"`` (always the loop).
+        num_worlds: B.
+
+    The per-world path keeps one policy object per (world, agent), builds the worlds' sensor
+    packets every step and applies the policies' Form Change requests to their own world.
+    """
+
+    def __init__(
+        self,
+        params: WorldParams,
+        specs: Mapping[str, str],
+        policy_params: Mapping[str, Any] | None,
+        mode: str,
+        num_worlds: int,
+    ) -> None:
+        if mode not in ("auto", "vectorised", "per_world"):
+            raise ConfigError(f"scripted must be 'auto', 'vectorised' or 'per_world', got {mode!r}")
+        self.params = params
+        self.num_worlds = num_worlds
+        self.policy_params = dict(policy_params or {})
+        self.agents = [a for a in params.agents if a in specs]
+        self.index = np.array([params.agents.index(a) for a in self.agents], dtype=np.int64)
+        self.rules: dict[str, Rule] = {}
+        self.per_world: dict[str, list[Policy]] = {}
+        for a in self.agents:
+            name = specs[a]
+            if not isinstance(name, str):
+                raise ConfigError(
+                    f"the vectorised env needs registered policy names for scripted agents; {a} got "
+                    f"{type(name).__name__} (register the policy and pass its name)"
+                )
+            if name == "idle":
+                self.rules[a] = _idle_rule(None)
+                continue
+            probe = build_policy(name, a, self.policy_params)  # validates name and parameters
+            if mode != "per_world" and name in VECTORISED_RULES:
+                self.rules[a] = VECTORISED_RULES[name](probe)
+            elif mode == "vectorised":
+                raise ConfigError(
+                    f"policy {name!r} of {a} has no vectorised rule (have {sorted(VECTORISED_RULES)}); "
+                    "use scripted='auto' or 'per_world'"
+                )
+            else:
+                self.per_world[a] = [probe] + [
+                    build_policy(name, a, self.policy_params) for _ in range(num_worlds - 1)
+                ]
+
+    @property
+    def uses_loop(self) -> bool:
+        """True if some agent is stepped by the per-world Python loop."""
+        return bool(self.per_world)
+
+    def describe(self) -> dict[str, str]:
+        """agent -> ``"vectorised"`` or ``"per_world"``."""
+        return {a: ("per_world" if a in self.per_world else "vectorised") for a in self.agents}
+
+    def reset(self, state: WorldState, worlds: np.ndarray, rng: np.random.Generator) -> None:
+        """Reset the per-world policies of ``worlds`` from their first packets.
+
+        For each world in turn, one seed per robot is drawn from ``rng`` and the policy of robot
+        ``i`` gets ``default_rng(seeds[i])``, as ``run_episode`` does from ``default_rng([seed, 1])``
+        (so a one-world env seeded ``s`` matches ``run_episode(..., seed=s)`` in its first episode).
+        """
+        if not self.per_world:
+            return
+        agents = list(self.params.agents)
+        for b in worlds:
+            packets = build_packets(self.params, state, int(b))
+            seeds = rng.integers(2**63, size=len(agents))
+            for a, pols in self.per_world.items():
+                pols[b].reset(packets[a], np.random.default_rng(int(seeds[agents.index(a)])))
+
+    def act(self, state: WorldState) -> np.ndarray:
+        """(B, K, 2) float32 actions of the K scripted agents."""
+        out = np.zeros((state.batch, len(self.agents), 2), dtype=np.float32)
+        for k, a in enumerate(self.agents):
+            if a in self.rules:
+                out[:, k] = self.rules[a](self.params, state, int(self.index[k]))
+        if self.per_world:
+            cols = [self.agents.index(a) for a in self.per_world]
+            for b in range(state.batch):
+                packets = build_packets(self.params, state, b)
+                for k, (a, pols) in zip(cols, self.per_world.items()):
+                    out[b, k] = pols[b].act(packets[a])
+        return out
+
+    def formation_requests(self, worlds: np.ndarray) -> list[tuple[int, FormationChange]]:
+        """(world, change) requests of the per-world policies of ``worlds``, polled once per step."""
+        out = []
+        for pols in self.per_world.values():
+            for b in worlds:
+                change = pols[b].formation_request()
+                if change is not None:
+                    out.append((int(b), change))
+        return out
+
+
