@@ -63,7 +63,7 @@ __all__ = [
 
 SUBMODULES: tuple[str, ...] = (
     "bench", "benchmarl", "cli", "config", "episode", "errors", "files", "formation", "formation_v0", "geometry",
-    "gym_registration", "kinematics", "metrics", "observations", "odometry", "pettingzoo_env", "planning",
+    "gym_registration", "kinematics", "metrics", "observations", "odometry", "overrides", "pettingzoo_env", "planning",
     "policies", "progress", "render", "report", "rewards", "robots", "sonar", "torchrl", "trajectories", "types",
     "validation", "vector", "world", "wrappers",
 )

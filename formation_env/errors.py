@@ -40,3 +40,12 @@ class ResetNeededError(FormationEnvError, RuntimeError):
 
 class DependencyNotInstalled(FormationEnvError, ImportError):
     """An optional dependency (an extra) is needed for this feature."""
+
+
+class UnexpectedKeywordError(ConfigError, TypeError):
+    """A keyword argument is neither a parameter of the constructor nor a scenario override key.
+
+    It is a :class:`TypeError`, as Python raises for an unexpected keyword (frameworks such as
+    TorchRL's ``GymEnv`` probe optional keywords and catch exactly that), and a
+    :class:`ConfigError` like every other bad scenario input.
+    """

@@ -15,6 +15,7 @@ from formation_env import geometry, metrics, rewards
 from formation_env.config import ScenarioConfig, load_scenario
 from formation_env.errors import ResetNeededError, UnknownAgentError
 from formation_env.observations import build_observations, build_packets, observation_layout
+from formation_env.overrides import check_override_keywords
 from formation_env.types import FormationChange, SensorPacket
 from formation_env.validation import fill_actions, validate_seed
 from formation_env.world import (
@@ -106,6 +107,7 @@ class FormationParallelEnv(ParallelEnv):
                  render_mode: str | None = None, info_packets: bool = False, **overrides: Any) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
+        check_override_keywords(f"{type(self).__name__}()", overrides)
         self.config = load_scenario(scenario, **overrides)
         self.params: WorldParams = compile_world(self.config)
         self.render_mode = render_mode

@@ -73,6 +73,18 @@ class BatchedFormationEnv:
             raise ResetNeededError("reset() the batched env first")
         return build_observations(self.params, self.state, self.layout)
 
+    def reset_worlds(self, worlds: np.ndarray) -> np.ndarray:
+        """Reset only ``worlds`` (indices into B) with the next draws of the env's generator, as the
+        auto-reset inside :meth:`step` does; returns the (B, N, D) observations of all worlds."""
+        if self.state is None:
+            raise ResetNeededError("reset() the batched env first")
+        idx = np.asarray(worlds, dtype=np.intp).reshape(-1)
+        if idx.size:
+            fresh = reset_world(self.params, self._rng, int(idx.size))
+            self.state = replace_worlds(self.state, idx, fresh)
+            self._returns[idx] = 0.0
+        return self.observe()
+
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every world.
 

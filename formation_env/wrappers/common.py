@@ -40,4 +40,3 @@ def resolve_learning_agents(agents: Sequence[str], learning_agents: str | Sequen
         )
     return [a for a in agents if a in chosen]  # robot order
 
-

@@ -13,6 +13,7 @@ from formation_env.config import load_scenario
 from formation_env.episode import build_policy, scripted_policy_names
 from formation_env.errors import ResetNeededError, UnknownAgentError
 from formation_env.observations import build_observations
+from formation_env.overrides import check_override_keywords
 from formation_env.pettingzoo_env import PRIVILEGED_INFO_KEYS
 from formation_env.policies import Policy
 from formation_env.world import WorldParams
@@ -71,6 +72,7 @@ class FollowerEnv(gymnasium.Env):
     ) -> None:
         from formation_env.pettingzoo_env import FormationParallelEnv
 
+        check_override_keywords("FollowerEnv()", overrides)
         cfg = load_scenario(scenario, **overrides)
         self.env = FormationParallelEnv(cfg, render_mode=render_mode)
         self.agents = list(self.env.possible_agents)
