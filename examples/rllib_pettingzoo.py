@@ -11,6 +11,14 @@ agent id. The reward is formation_env's (negative formation error terms, see ``d
 
 This is a wiring demonstration (RLlib's new API stack: RLModule / Learner / EnvRunner), not a
 tuned baseline; the tuned baselines are SB3's (``formation-env train``). Tested with Ray 2.61.
+
+RLlib has its own dependency set (Ray 2.61's ``ray[rllib]`` pins ``gymnasium==1.2.2``; the main
+test environment uses 1.4), so install it in a venv of its own (docs/rl.md)::
+
+    python -m venv venv-rllib && . venv-rllib/bin/activate
+    pip install torch==2.13.0 && pip install -e ".[rllib]" && python examples/rllib_pettingzoo.py
+
+A missing piece (Ray, RLlib's ``dm-tree``, torch, ...) is reported with that install command.
 """
 
 from __future__ import annotations
@@ -22,6 +30,27 @@ import os
 from typing import Any
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+RLLIB_INSTALL = 'pip install -e ".[rllib]"  (in its own venv: docs/rl.md, "RLlib")'
+"""The install command printed when RLlib or one of its dependencies is missing."""
+
+
+def require_rllib() -> None:
+    """Import RLlib's PPO and PettingZoo wrapper, or raise ``DependencyNotInstalled`` naming the missing
+    module and the install command (instead of a bare ``ModuleNotFoundError`` such as ``'tree'``)."""
+    from formation_env.errors import DependencyNotInstalled
+
+    try:
+        import ray.rllib.algorithms.ppo  # noqa: F401
+        import ray.rllib.env.wrappers.pettingzoo_env  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as exc:
+        missing = getattr(exc, "name", None) or str(exc)
+        hint = " (the 'dm-tree' package)" if missing == "tree" else ""
+        raise DependencyNotInstalled(
+            f"RLlib needs the module {missing!r}{hint}, which is not installed; install RLlib with: {RLLIB_INSTALL}"
+        ) from exc
 
 
 def env_creator(env_config: dict[str, Any]) -> Any:
@@ -75,6 +104,7 @@ def _mean_return(result: dict[str, Any]) -> float:
 
 def train(iterations: int = 2, **kwargs: Any) -> list[dict[str, Any]]:
     """Build the algorithm, run ``iterations`` training iterations; returns one record per iteration."""
+    require_rllib()
     import ray
 
     started = not ray.is_initialized()
@@ -111,6 +141,10 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=240, help="train batch size (agent steps) per iteration")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    try:
+        require_rllib()
+    except ImportError as exc:
+        raise SystemExit(f"error: {exc}") from None
     history = train(args.iterations, scenario=args.scenario, max_cycles=args.max_cycles, batch=args.batch,
                     minibatch=max(1, args.batch // 4), seed=args.seed)
     print(json.dumps(history[-1] if history else {}, indent=2))

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import formation_env
 from formation_env import bench
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,9 +68,32 @@ def _example():
     return mod
 
 
-def test_rllib_pettingzoo_wrapper_steps_the_env():
-    pytest.importorskip("ray.rllib.env.wrappers.pettingzoo_env")
+def _require_rllib(ex) -> None:
+    try:
+        ex.require_rllib()
+    except ImportError as exc:
+        pytest.skip(f"RLlib not installed here: {exc}")
+
+
+def test_rllib_example_reports_a_missing_dependency_with_the_install_command(monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_tree(name, *args, **kwargs):
+        if name == "tree" or name.startswith("ray.rllib"):
+            raise ModuleNotFoundError(f"No module named {name!r}", name="tree")
+        return real_import(name, *args, **kwargs)
+
     ex = _example()
+    monkeypatch.setattr(builtins, "__import__", no_tree)
+    with pytest.raises(formation_env.DependencyNotInstalled, match=r"'tree' \(the 'dm-tree' package\).*\.\[rllib\]"):
+        ex.require_rllib()
+
+
+def test_rllib_pettingzoo_wrapper_steps_the_env():
+    ex = _example()
+    _require_rllib(ex)
     env = ex.env_creator({"scenario": LISS, "max_cycles": 4})
     obs, infos = env.reset(seed=0)
     agents = {"leader_0", *(f"follower_{i}" for i in range(5))}
@@ -84,8 +108,8 @@ def test_rllib_pettingzoo_wrapper_steps_the_env():
 
 @pytest.mark.slow
 def test_rllib_ppo_trains_on_the_pettingzoo_env():
-    pytest.importorskip("ray.rllib.algorithms.ppo")
     ex = _example()
+    _require_rllib(ex)
     history = ex.train(iterations=2, scenario=LISS, max_cycles=20, batch=80, minibatch=40, epochs=1)
     assert [h["iteration"] for h in history] == [1, 2]
     assert history[0]["env_steps"] >= 80 and history[1]["env_steps"] > history[0]["env_steps"]

@@ -79,7 +79,8 @@ def test_native_env_matches_the_batched_core_and_resets_only_finished_worlds():
         td["followers", "action"] = torch.as_tensor(actions[t][:, 1:])
         td, td_next = env.step_and_maybe_reset(td)
         ref_obs, ref_rew, ref_term, ref_trunc, _ = ref.step(actions[t].astype(np.float64))
-        np.testing.assert_array_equal(td["next", "followers", "reward"].numpy()[..., 0], ref_rew[:, 1:].astype(np.float32))
+        rew = td["next", "followers", "reward"].numpy()[..., 0]
+        np.testing.assert_array_equal(rew, ref_rew[:, 1:].astype(np.float32))
         np.testing.assert_array_equal(td["next", "truncated"].numpy()[:, 0], ref_trunc)
         np.testing.assert_array_equal(td_next["leader", "observation"].numpy(), ref_obs[:, :1])  # after reset
         dones += int(ref_trunc.sum())

@@ -115,7 +115,8 @@ class TorchRLFormationEnv(EnvBase):
         self.full_action_spec = Composite(act, shape=(B,), device=dev)
         self.full_reward_spec = Composite(rew, shape=(B,), device=dev)
         self.full_done_spec = Composite(
-            {k: Categorical(n=2, shape=(B, 1), dtype=torch.bool, device=dev) for k in ("done", "terminated", "truncated")},
+            {k: Categorical(n=2, shape=(B, 1), dtype=torch.bool, device=dev)
+             for k in ("done", "terminated", "truncated")},
             shape=(B,), device=dev)
 
     # -- EnvBase ------------------------------------------------------------------------------
