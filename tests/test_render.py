@@ -14,6 +14,7 @@ import pytest
 from matplotlib.colors import to_rgb
 
 from formation_env import render
+import formation_env
 from formation_env.errors import ConfigError, DependencyNotInstalled
 from formation_env.render import (
     FOLLOWER_COLORS,
@@ -407,8 +408,33 @@ def test_write_gif_of_rendered_frames(tmp_path: Path, renderer: Renderer) -> Non
     import imageio.v3 as iio
 
     frames = [renderer.draw(full_view(0.5 * k)) for k in range(3)]
-    back = iio.imread(write_animation(frames, tmp_path / "run.gif"), index=None)
+    back = iio.imread(write_animation(frames, tmp_path / "run.gif", max_width=None), index=None)
     assert back.shape[:3] == (3, H, W)
+    # the default downscales to 480 px wide (aspect kept) and quantises to 32 colours
+    small = iio.imread(write_animation(frames, tmp_path / "small.gif"), index=None)
+    assert small.shape[:3] == (3, 360, 480)
+    assert len(np.unique(small.reshape(-1, small.shape[-1])[:, :3], axis=0)) <= 32
+    few = iio.imread(write_animation(frames, tmp_path / "few.gif", colors=8), index=None)
+    assert len(np.unique(few.reshape(-1, few.shape[-1])[:, :3], axis=0)) <= 8
+
+
+@pytest.mark.parametrize("kw,match", [({"max_width": 8}, "max_width must be an int >= 16"),
+                                      ({"max_width": 3.5}, "max_width must be an int >= 16"),
+                                      ({"colors": 1}, r"colors must be an int in \[2, 256\]"),
+                                      ({"colors": 300}, r"colors must be an int in \[2, 256\], got 300")])
+def test_write_animation_rejects_bad_size_and_palette(tmp_path: Path, kw: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        write_animation(distinct_frames(2), tmp_path / "a.gif", **kw)
+
+
+def test_a_30_s_gif_of_a_rendered_episode_is_under_1_mb_by_default(tmp_path: Path) -> None:
+    """180 frames at 6 fps = 30 s of playback, rendered by the env's default renderer (640 x 480,
+    fired sonar cones), written with write_animation's defaults (480 px, 32 colours)."""
+    res = formation_env.run_episode("fujimori2018_large_obstacle", seed=0, record_frames=True, frame_every=3,
+                                    max_cycles=537)
+    assert len(res.frames) == 180  # the first frame and one every 3 steps
+    path = write_animation(res.frames, tmp_path / "ep.gif", fps=6.0)
+    assert path.stat().st_size < 1_000_000, path.stat().st_size
 
 
 @pytest.mark.skipif(importlib.util.find_spec("imageio_ffmpeg") is None, reason="imageio-ffmpeg not installed")
@@ -456,13 +482,13 @@ def test_write_animation_bad_input(tmp_path: Path, frames: list, fps: float, mat
 
 
 def test_write_animation_failure_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import imageio.v3 as iio
+    from PIL import Image
 
-    def broken(path: Path, *args: object, **kwargs: object) -> None:
+    def broken(self: object, path: Path, *args: object, **kwargs: object) -> None:
         Path(path).write_bytes(b"GIF89a half")  # a partial write, then a crash
         raise OSError("disk full")
 
-    monkeypatch.setattr(iio, "imwrite", broken)
+    monkeypatch.setattr(Image.Image, "save", broken)
     target = tmp_path / "anim.gif"
     target.write_bytes(b"old")
     with pytest.raises(OSError, match="disk full"):

@@ -21,6 +21,7 @@ matplotlib and imageio are imported lazily, so ``import formation_env.render`` i
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -47,6 +48,10 @@ from formation_env.render.view import RenderView
 # ----------------------------------------------------------------------------------------------
 # Vectorised geometry for the collections
 # ----------------------------------------------------------------------------------------------
+
+
+SONAR_STYLES: tuple[str, ...] = ("all", "fired")
+"""Values of :class:`Renderer`'s ``sonar_style``."""
 
 
 def _box_corners(boxes: np.ndarray) -> np.ndarray:
@@ -101,6 +106,24 @@ def _obstacle_polygons(view: RenderView) -> list[np.ndarray]:
     return polys
 
 
+def _nice_length(target: float) -> float:
+    """The 1-2-5 length [m] (..., 0.5, 1, 2, 5, 10, ...) closest to ``target`` [m] on a log scale."""
+    if not (np.isfinite(target) and target > 0):
+        return 1.0
+    exp = math.floor(math.log10(target))
+    candidates = [m * 10.0**e for e in (exp - 1, exp, exp + 1) for m in (1.0, 2.0, 5.0)]
+    return min(candidates, key=lambda c: abs(math.log(c / target)))
+
+
+def _length_text(length: float) -> str:
+    """``"50 cm"``, ``"1 m"``, ``"2 km"``: the scale bar's label."""
+    if length < 1.0:
+        return f"{length * 100:g} cm"
+    if length >= 1000.0:
+        return f"{length / 1000:g} km"
+    return f"{length:g} m"
+
+
 def _view_limits(arena: tuple[float, float, float, float], aspect: float) -> tuple[float, float, float, float]:
     """Data limits around ``arena`` (5 % margin) whose width/height ratio equals the pixel ``aspect``."""
     x0, x1, y0, y1 = arena
@@ -135,18 +158,28 @@ class Renderer:
         width: frame width [pixels], 16..8192.
         height: frame height [pixels], 16..8192.
         show_sonar: draw the sonar cones.
+        sonar_style: ``"fired"`` (default) — only the cones fired this step, out to their readings
+            (2-3 of 7-8 per robot with sequential firing; a lighter frame, and a GIF of it is about
+            half the size); ``"all"`` — every transducer's cone out to its last reading, the ones
+            fired this step brighter.
+        scale_bar: draw a scale bar (bottom left, a 1-2-5 length near 1/5 of the view) [m].
         show_trails: draw the trails of past positions.
     """
 
     _DPI = 100.0
 
-    def __init__(self, width: int = 640, height: int = 480, show_sonar: bool = True, show_trails: bool = True) -> None:
+    def __init__(self, width: int = 640, height: int = 480, show_sonar: bool = True, show_trails: bool = True,
+                 sonar_style: str = "fired", scale_bar: bool = True) -> None:
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= 8192:
                 raise ConfigError(f"Renderer {name} must be an int in [16, 8192] pixels, got {value!r}")
         self.width = int(width)
         self.height = int(height)
         self.show_sonar = bool(show_sonar)
+        if sonar_style not in SONAR_STYLES:
+            raise ConfigError(f"Renderer sonar_style must be one of {list(SONAR_STYLES)}, got {sonar_style!r}")
+        self.sonar_style = sonar_style
+        self.scale_bar = bool(scale_bar)
         self.show_trails = bool(show_trails)
         self._fig: Any = None
         self._canvas: Any = None
@@ -224,6 +257,10 @@ class Renderer:
             zorder=11,
             bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "alpha": 0.75, "edgecolor": "0.6"},
         )
+        a["scalebar"] = lines(10, colors="k", linewidths=2.0)
+        a["scalebar_text"] = ax.text(0.0, 0.0, "", fontsize=8, ha="center", va="bottom", zorder=11,
+                                     bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "alpha": 0.75,
+                                           "edgecolor": "none"})
         self._fig, self._canvas, self._ax, self._a = fig, canvas, ax, a
 
     def close(self) -> None:
@@ -259,11 +296,14 @@ class Renderer:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        width_px = 20 + 12 * len(text)
-        fig = Figure(figsize=(width_px / self._DPI, 0.4), dpi=self._DPI)
+        width_px = 24 + 12 * len(text)
+        fig = Figure(figsize=(width_px / self._DPI, 0.45), dpi=self._DPI)
         fig.patch.set_alpha(0.0)
         canvas = FigureCanvasAgg(fig)
-        fig.text(0.5, 0.5, text, fontsize=_LABEL_FONTSIZE, color=color, ha="center", va="center")
+        # dark text of the robot's colour on a white, mostly opaque box: readable over cones and trails
+        fig.text(0.5, 0.5, text, fontsize=_LABEL_FONTSIZE, color=color, ha="center", va="center", weight="bold",
+                 bbox={"boxstyle": "round,pad=0.18", "facecolor": "white", "alpha": 0.85, "edgecolor": color,
+                       "linewidth": 0.6})
         canvas.draw()
         img = np.asarray(canvas.buffer_rgba()).astype(float) / 255.0
         ink = img[:, :, 3] > 0
@@ -278,19 +318,64 @@ class Renderer:
         self._sprites[key] = img
         return img
 
+    def _place_labels(self, texts: Sequence[str], colors: Sequence[str], body_px: np.ndarray) -> list[tuple[int, int]]:
+        """Top-left (row, col) of each label: the first spot next to its body (above, below, right, left,
+        then the diagonals and the same one label-height further out) that overlaps no body and no label
+        placed before; where none is free, the spot with the least overlap (labels count 3x).
+
+        ``body_px``: (N, 4) pixel boxes (row0, row1, col0, col1) of the bodies.
+        """
+        h, w = self.height, self.width
+        bodies = [tuple(r) for r in body_px]
+        labels: list[tuple[float, float, float, float]] = []
+        out = []
+        gap = 3.0
+
+        def overlap(r: tuple[float, float, float, float], t: tuple[float, float, float, float]) -> float:
+            dr = min(r[1], t[1]) - max(r[0], t[0])
+            dc = min(r[3], t[3]) - max(r[2], t[2])
+            return dr * dc if dr > 0 and dc > 0 else 0.0
+
+        for i, (text, color) in enumerate(zip(texts, colors, strict=True)):
+            sh, sw = self._label_sprite(text, color).shape[:2]
+            r0, r1, c0, c1 = body_px[i]
+            if not np.all(np.isfinite(body_px[i])):
+                out.append((np.nan, np.nan))
+                continue
+            rm, cm = (r0 + r1) / 2.0, (c0 + c1) / 2.0
+            spots = []
+            for far in (0.0, sh + gap):
+                spots += [(r0 - gap - sh - far, cm - sw / 2.0), (r1 + gap + far, cm - sw / 2.0),
+                          (rm - sh / 2.0, c1 + gap + far), (rm - sh / 2.0, c0 - gap - sw - far),
+                          (r0 - gap - sh - far, c1 + gap), (r0 - gap - sh - far, c0 - gap - sw),
+                          (r1 + gap + far, c1 + gap), (r1 + gap + far, c0 - gap - sw)]
+            best, best_score = None, np.inf
+            for top, left in spots:
+                rect = (top, top + sh, left, left + sw)
+                outside = max(0.0, -rect[0]) + max(0.0, rect[1] - h) + max(0.0, -rect[2]) + max(0.0, rect[3] - w)
+                score = (sum(overlap(rect, t) for t in bodies) + 3.0 * sum(overlap(rect, t) for t in labels)
+                         + 1e3 * outside)
+                if score < best_score:
+                    best, best_score = rect, score
+                if score == 0.0:
+                    break
+            labels.append(best)
+            out.append((best[0], best[2]))
+        return out
+
     def _blend_labels(
-        self, frame: np.ndarray, anchors_px: np.ndarray, texts: Sequence[str], colors: Sequence[str]
+        self, frame: np.ndarray, corners_px: Sequence[tuple[float, float]], texts: Sequence[str],
+        colors: Sequence[str]
     ) -> None:
-        """Alpha-blend label sprites into ``frame`` (in place), bottom-centre at each (row, col) anchor."""
+        """Alpha-blend label sprites into ``frame`` (in place), top-left at each (row, col)."""
         h, w = frame.shape[:2]
-        for (row, col), text, color in zip(anchors_px, texts, colors, strict=True):  # one per robot
+        for (row, col), text, color in zip(corners_px, texts, colors, strict=True):  # one per robot
             sprite = self._label_sprite(text, color)
             sh, sw = sprite.shape[:2]
             if sh == 0 or not (np.isfinite(row) and np.isfinite(col)):
                 continue
-            r1 = int(round(row))
-            r0, c0 = r1 - sh, int(round(col)) - sw // 2
-            rr0, rr1, cc0, cc1 = max(r0, 0), min(r1, h), max(c0, 0), min(c0 + sw, w)
+            r0, c0 = int(round(row)), int(round(col))
+            rr0, rr1, cc0, cc1 = max(r0, 0), min(r0 + sh, h), max(c0, 0), min(c0 + sw, w)
             if rr0 >= rr1 or cc0 >= cc1:
                 continue
             spr = sprite[rr0 - r0 : rr1 - r0, cc0 - c0 : cc1 - c0]
@@ -354,6 +439,8 @@ class Renderer:
 
         # sonar cones out to each reading (fired brighter, no-echo readings faint grey)
         valid = view.sonar_valid
+        if self.sonar_style == "fired":
+            valid = valid & view.sonar_fired
         if self.show_sonar and n and valid.any():
             rmax = np.broadcast_to(view.range_max[:, None], valid.shape)[valid]
             rng = view.sonar_ranges[valid]
@@ -420,9 +507,26 @@ class Renderer:
         else:
             a["bodies"].set_verts([])
             a["headings"].set_segments(empty_segs)
-        # labels: anchor (bottom centre) just above each body, in pixels (rows grow downwards)
-        offset = 1.3 * np.maximum(b[:, 3], b[:, 4]) + 4.0 / px_per_m
-        anchors = np.column_stack([self.height - (b[:, 1] + offset - y0) * px_per_m, (b[:, 0] - x0) * px_per_m])
+        # labels: pixel boxes of the bodies (rows grow downwards), then a free spot next to each
+        if n:
+            corners = _box_corners(b)
+            rows = self.height - (corners[..., 1] - y0) * px_per_m
+            cols = (corners[..., 0] - x0) * px_per_m
+            body_px = np.stack([rows.min(1), rows.max(1), cols.min(1), cols.max(1)], axis=-1)
+
+        # scale bar: a 1-2-5 length near 1/5 of the view width, bottom left
+        if self.scale_bar:
+            length = _nice_length(0.2 * (x1 - x0))
+            sx, sy = x0 + 0.03 * (x1 - x0), y0 + 0.04 * (y1 - y0)
+            a["scalebar"].set_segments([np.array([[sx, sy], [sx + length, sy]]),
+                                        np.array([[sx, sy - 0.008 * (y1 - y0)], [sx, sy + 0.008 * (y1 - y0)]]),
+                                        np.array([[sx + length, sy - 0.008 * (y1 - y0)],
+                                                  [sx + length, sy + 0.008 * (y1 - y0)]])])
+            a["scalebar_text"].set_position((sx + 0.5 * length, sy + 0.012 * (y1 - y0)))
+            a["scalebar_text"].set_text(_length_text(length))
+        else:
+            a["scalebar"].set_segments(empty_segs)
+            a["scalebar_text"].set_text("")
 
         # time stamp and metric lines
         a["corner"].set_text("\n".join([f"t = {view.time:7.2f} s", *view.text]))
@@ -433,7 +537,7 @@ class Renderer:
             raise RuntimeError(f"Agg canvas is {buf.shape[:2]}, expected {(self.height, self.width)}")
         frame = buf[:, :, :3].copy()
         if n:
-            self._blend_labels(frame, anchors, view.agents, colors)
+            self._blend_labels(frame, self._place_labels(view.agents, colors, body_px), view.agents, colors)
         return frame
 
 
