@@ -42,6 +42,7 @@ if str(ROOT) not in sys.path:
 from formation_env.config import load_scenario  # noqa: E402
 from formation_env.errors import ConfigError  # noqa: E402
 from formation_env.formation import agent_names  # noqa: E402
+from formation_env.progress import Progress  # noqa: E402
 from formation_env.wrappers import (  # noqa: E402
     episode_success,
     resolve_learning_agents,
@@ -219,13 +220,17 @@ def plot_curves(
         ax.set_ylabel(name)
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
+    # one legend for both panels, below them: never over a curve
+    handles, labels = axes[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.02), ncol=min(4, len(handles)),
+                   fontsize=8, frameon=False)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png)
+    fig.savefig(out_png, bbox_inches="tight")
     plt.close(fig)
     return out_png
 
@@ -251,6 +256,7 @@ def evaluate(
     extra_overrides: Mapping[str, Any] | None = None,
     scripted_leader: str | None = None,
     log: bool = True,
+    progress: bool = True,
 ) -> list[dict[str, Any]]:
     """Episode rows for every (method, seed).
 
@@ -262,6 +268,8 @@ def evaluate(
         seeds: held-out seeds (the same for every method).
         extra_overrides: more scenario overrides (e.g. ``max_cycles`` for a quick run).
         scripted_leader: leader policy for the scripted rows (default: the config's).
+        log: print one line per episode (above the bar). progress: a bar with the count of episodes
+            and an ETA on stderr.
     """
     scenario, overrides = eval_scenario(cfg)
     overrides = {**overrides, **dict(extra_overrides or {})}
@@ -275,35 +283,27 @@ def evaluate(
         "policy_params": cfg.get("policy_params"),
     }
     rows = []
-    for label, path in models:
-        model = load_model(path, cfg["algo"])
-        for seed in seeds:
-            t0 = time.perf_counter()
-            summary = run_model_episode(model, scenario, seed, roles, **common, **overrides)
-            rows.append(episode_row(label, summary, roles, has_goal))
-            if log:
-                print(
-                    f"  {label:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, "
-                    f"MAX {rows[-1]['max_mm']:.1f} mm ({time.perf_counter() - t0:.1f} s)",
-                    flush=True,
-                )
-    for name in scripted:
-        pol = dict(common)
-        mapping = dict(pol["policies"]) if isinstance(pol["policies"], Mapping) else {}
-        mapping.update({a: name for a in roles})
-        pol["policies"] = mapping
-        if scripted_leader is not None:
-            pol["leader_policy"] = scripted_leader
-        for seed in seeds:
-            t0 = time.perf_counter()
-            summary = run_model_episode(None, scenario, seed, [], **pol, **overrides)
-            rows.append(episode_row(name, summary, roles, has_goal))
-            if log:
-                print(
-                    f"  {name:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, "
-                    f"MAX {rows[-1]['max_mm']:.1f} mm ({time.perf_counter() - t0:.1f} s)",
-                    flush=True,
-                )
+    jobs = [(label, path, None) for label, path in models] + [(name, None, name) for name in scripted]
+    with Progress(len(jobs) * len(seeds), enabled=progress, desc="evaluate", unit="episode") as bar:
+        for label, path, name in jobs:
+            if name is None:
+                model, pol, who = load_model(path, cfg["algo"]), common, roles
+            else:
+                model, pol, who = None, dict(common), []
+                mapping = dict(pol["policies"]) if isinstance(pol["policies"], Mapping) else {}
+                mapping.update({a: name for a in roles})
+                pol["policies"] = mapping
+                if scripted_leader is not None:
+                    pol["leader_policy"] = scripted_leader
+            for seed in seeds:
+                t0 = time.perf_counter()
+                summary = run_model_episode(model, scenario, seed, who, **pol, **overrides)
+                rows.append(episode_row(label, summary, roles, has_goal))
+                line = (f"  {label:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, "
+                        f"MAX {rows[-1]['max_mm']:.1f} mm ({time.perf_counter() - t0:.1f} s)")
+                if log:
+                    bar.write(line)
+                bar.update(f"{label} seed {seed}")
     return rows
 
 
@@ -341,6 +341,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="eval_curve.csv of a run, plotted against steps (repeatable)",
     )
     ap.add_argument("--title", default="", help="plot title")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
     cfg = load_config(args.config)
@@ -351,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     extra = {"max_cycles": args.max_cycles} if args.max_cycles else {}
     seeds = parse_seeds(args.seeds)
     print(f"evaluating {len(models)} model(s) and {len(args.scripted)} scripted policies on seeds {seeds}")
-    rows = evaluate(cfg, models, args.scripted, seeds, extra, args.scripted_leader)
+    rows = evaluate(cfg, models, args.scripted, seeds, extra, args.scripted_leader, progress=not args.no_progress)
     summary = summarise(rows)
     out = Path(args.out)
     write_csv(out / f"{args.name}_episodes.csv", rows)

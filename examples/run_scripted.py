@@ -7,6 +7,7 @@ python examples/run_scripted.py --scenario recker2020_lissajous6 --policy cartes
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 from pathlib import Path
@@ -26,7 +27,7 @@ def run(
 ) -> dict[str, Any]:
     """Run the episode, write ``episode.gif`` and ``trajectories.png`` into ``out``; return the metrics."""
     import formation_env
-    from formation_env.render import plot_trajectories, write_animation
+    from formation_env.render import event_marker, plot_trajectories, write_animation
 
     overrides = {} if max_cycles is None else {"max_cycles": max_cycles}
     result = formation_env.run_episode(
@@ -36,11 +37,15 @@ def run(
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
     if gif:
-        paths["gif"] = str(write_animation(result.frames, out / "episode.gif", fps=10))
+        # 6 frames per second of playback (3 steps each: 1.8x real time) keeps a 30 s GIF under 1 MB
+        paths["gif"] = str(write_animation(result.frames, out / "episode.gif", fps=6))
+        if importlib.util.find_spec("imageio_ffmpeg") is not None:  # MP4 where available (about half the GIF)
+            paths["mp4"] = str(write_animation(result.frames, out / "episode.mp4", fps=6))
     log = result.log
     env = formation_env.parallel_env(scenario, **overrides)
     env.reset(seed=seed)
-    markers = [(int(round(t / log.dt)), f"{agent}: {text.split(': ')[-1]}", "*") for t, agent, text in log.events]
+    markers = [(int(round(t / log.dt)), f"{agent}: {text.split(': ')[-1]}", event_marker(text, k))
+               for k, (t, agent, text) in enumerate(log.events)]
     paths["plot"] = str(
         plot_trajectories(
             log.true_pose[..., :2],

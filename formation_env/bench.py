@@ -1057,7 +1057,8 @@ def _jsonable(value: Any) -> Any:
 
 def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
                overrides: Mapping[str, Any] | None = None, leader_policy: str | None = None, video: str = "gif",
-               fps: float = 10.0, frame_every: int | None = None, table_format: str = "csv") -> dict[str, Any]:
+               fps: float = 6.0, frame_every: int | None = None, table_format: str = "csv",
+               video_width: int | None = 480, gif_colors: int = 32, progress: bool = False) -> dict[str, Any]:
     """Run one episode and write its files into ``out`` (each atomically).
 
     Files: ``metrics.json`` (episode summary, SI units, plus events), ``trajectories.png``,
@@ -1066,7 +1067,11 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
     mode) and ``run.json`` (what was run and the file names; written last).
 
     Args:
+        fps: animation frames per second of playback; video_width: largest animation width [px]
+            (None keeps the frames' 640 px); gif_colors: GIF palette size (see
+            :func:`formation_env.render.write_animation`).
         frame_every: record a frame every k steps (default: about 300 frames at most).
+        progress: a bar on stderr over the stages (episode, log, plot, animation, manifest).
 
     Returns:
         ``{"metrics": ..., "files": {name: path}}``.
@@ -1075,7 +1080,7 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
         ConfigError: bad scenario, policy, override, seed or output folder (before anything runs).
         DependencyNotInstalled: Parquet without pyarrow, MP4 without imageio-ffmpeg.
     """
-    from formation_env.render import plot_trajectories, write_animation
+    from formation_env.render import event_marker, plot_trajectories, write_animation
     from formation_env.validation import validate_seed
 
     if video not in VIDEO_FORMATS:
@@ -1103,31 +1108,41 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
     _remove_stale_temps(out)
     record = video != "none"
     every = frame_every or max(1, math.ceil(cfg.max_cycles / 300))
-    t0 = time.perf_counter()
-    result = run_policy_episode(scen, spec, seed, leader_policy=leader_policy, record_frames=record,
-                                frame_every=every, overrides=ov)
-    wall = time.perf_counter() - t0
-    log = result.log
-    files: dict[str, Path] = {}
-    metrics = _jsonable({**result.metrics, "events": [list(e) for e in log.events], "wall_s": round(wall, 3),
-                         "policy_label": spec.label, "overrides": ov})
-    files["metrics"] = atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
-    files["log"] = write_table(log.to_records(), out / f"log.{table_format}", table_format, LOG_COLUMNS)
-    from formation_env.pettingzoo_env import FormationParallelEnv
+    bar = Progress(5 if record else 4, progress, desc="run", unit="stage")
+    try:
+        t0 = time.perf_counter()
+        result = run_policy_episode(scen, spec, seed, leader_policy=leader_policy, record_frames=record,
+                                    frame_every=every, overrides=ov)
+        wall = time.perf_counter() - t0
+        bar.update(f"episode: {result.metrics['steps']} steps")
+        log = result.log
+        files: dict[str, Path] = {}
+        metrics = _jsonable({**result.metrics, "events": [list(e) for e in log.events], "wall_s": round(wall, 3),
+                             "policy_label": spec.label, "overrides": ov})
+        files["metrics"] = atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        files["log"] = write_table(log.to_records(), out / f"log.{table_format}", table_format, LOG_COLUMNS)
+        bar.update("per-step log")
+        from formation_env.pettingzoo_env import FormationParallelEnv
 
-    env = FormationParallelEnv(cfg)
-    env.reset(seed=seed)
-    view = env.render_view()
-    env.close()
-    markers = [(min(int(round(t / log.dt)), len(log.time) - 1), f"{text.split(':')[0]} ({agent}, t = {t:.1f} s)", "*")
-               for t, agent, text in log.events]
-    files["trajectories"] = plot_trajectories(log.true_pose[..., :2], log.agents, out / "trajectories.png",
-                                              estimated_xy=log.est_pose[..., :2], view=view, markers=markers,
-                                              title=f"{cfg.name} · {spec.label} · seed {seed}")
-    if record and result.frames:
-        files["video"] = write_animation(result.frames, out / f"episode.{video}", fps=fps)
-    manifest = {"kind": "run", "scenario": scenario, "policy": spec.label, "seed": seed, "overrides": ov,
-                "leader_policy": leader_policy, "files": {k: p.name for k, p in files.items()},
-                "created": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    files["manifest"] = atomic_write_text(out / "run.json", json.dumps(manifest, indent=2))
+        env = FormationParallelEnv(cfg)
+        env.reset(seed=seed)
+        view = env.render_view()
+        env.close()
+        markers = [(min(int(round(t / log.dt)), len(log.time) - 1), f"{text.split(':')[0]} ({agent}, t = {t:.1f} s)",
+                    event_marker(text, k)) for k, (t, agent, text) in enumerate(log.events)]
+        files["trajectories"] = plot_trajectories(log.true_pose[..., :2], log.agents, out / "trajectories.png",
+                                                  estimated_xy=log.est_pose[..., :2], view=view, markers=markers,
+                                                  title=f"{cfg.name} · {spec.label} · seed {seed}")
+        bar.update("trajectory plot")
+        if record and result.frames:
+            files["video"] = write_animation(result.frames, out / f"episode.{video}", fps=fps, max_width=video_width,
+                                             colors=gif_colors)
+            bar.update(f"{video}: {len(result.frames)} frames")
+        manifest = {"kind": "run", "scenario": scenario, "policy": spec.label, "seed": seed, "overrides": ov,
+                    "leader_policy": leader_policy, "files": {k: p.name for k, p in files.items()},
+                    "created": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        files["manifest"] = atomic_write_text(out / "run.json", json.dumps(manifest, indent=2))
+        bar.update("run.json")
+    finally:
+        bar.close()
     return {"metrics": metrics, "files": files}

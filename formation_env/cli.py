@@ -138,7 +138,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = args.out or os.path.join("outputs", "run", f"{_slug(args.scenario)}__{_slug(args.policy)}__seed{args.seed}")
     res = run_single(args.scenario, args.policy, out, seed=args.seed, overrides=_overrides(args),
                      leader_policy=args.leader_policy, video=args.video, fps=args.fps, frame_every=args.frame_every,
-                     table_format=args.format)
+                     table_format=args.format, video_width=args.video_width or None, gif_colors=args.gif_colors,
+                     progress=not args.no_progress and sys.stderr.isatty())
     m = res["metrics"]
     print(f"scenario {m['scenario']}  policy {m['policy_label']}  seed {m['seed']}  "
           f"({m['steps']} steps, {m['episode_time']:.1f} s simulated, {m['wall_s']:.1f} s wall)")
@@ -284,7 +285,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out or (run if run.is_dir() else run.parent) / "eval")
     extra = {"max_cycles": args.max_cycles} if args.max_cycles else {}
     label = f"{cfg['algo'].upper()} {model.stem}"
-    rows = ev.evaluate(cfg, [(label, str(model))], scripted, seeds, extra, args.leader_policy, log=not args.quiet)
+    rows = ev.evaluate(cfg, [(label, str(model))], scripted, seeds, extra, args.leader_policy, log=not args.quiet,
+                       progress=not args.no_progress)
     summary = ev.summarise(rows)
     files = {
         "episodes": write_table(rows, out / f"{args.name}_episodes.csv", "csv"),
@@ -336,11 +338,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default outputs/run/<scenario>__<policy>__seed<S>)")
     _add_scenario_options(q)
     q.add_argument("--video", choices=("gif", "mp4", "none"), default="gif", help="animation format (default gif)")
-    q.add_argument("--fps", type=float, default=10.0, help="animation frames per second")
+    q.add_argument("--fps", type=float, default=6.0,
+                   help="animation frames per second of playback (default 6: a 30 s GIF stays under ~1 MB)")
+    q.add_argument("--video-width", type=int, default=480, metavar="PX",
+                   help="largest animation width, wider frames are downscaled (default 480; 0 keeps 640)")
+    q.add_argument("--gif-colors", type=int, default=32, metavar="N", help="GIF palette size, 2..256 (default 32)")
     q.add_argument("--frame-every", type=int, default=None, metavar="K",
                    help="record a frame every K steps (default: at most ~300 frames)")
     q.add_argument("--format", choices=("csv", "parquet"), default="csv", help="per-step log table format")
     q.add_argument("--report", action="store_true", help="also write report.html")
+    q.add_argument("--no-progress", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_run)
 
     q = sub.add_parser("bench", help="scenario x policy x seed grid in parallel (resumable)")
@@ -384,6 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", default=None, metavar="DIR", help="output folder (default RUN/eval)")
     q.add_argument("--name", default="eval", help="file name stem (default eval)")
     q.add_argument("--quiet", action="store_true", help="no per-episode lines")
+    q.add_argument("--no-progress", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_evaluate)
 
     q = sub.add_parser("report", help="static HTML/Markdown report of a run or bench folder")

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgb
 
-from formation_env import render
 import formation_env
+from formation_env import render
 from formation_env.errors import ConfigError, DependencyNotInstalled
 from formation_env.render import (
     FOLLOWER_COLORS,

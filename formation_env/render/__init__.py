@@ -17,7 +17,7 @@ import importlib  # noqa: F401 - kept: tests patch formation_env.render.importli
 
 from formation_env.render.animation import write_animation
 from formation_env.render.frame import Renderer
-from formation_env.render.plots import plot_trajectories
+from formation_env.render.plots import EVENT_MARKERS, GOAL_MARKER, event_marker, plot_trajectories
 from formation_env.render.style import (
     _GOAL_COLOR,
     _OBSTACLE_FACE,
@@ -38,6 +38,9 @@ __all__ = [
     "agent_colors",
     "write_animation",
     "plot_trajectories",
+    "event_marker",
+    "EVENT_MARKERS",
+    "GOAL_MARKER",
     "_GOAL_COLOR",
     "_OBSTACLE_FACE",
     "_OUTSIDE_FACE",

@@ -15,6 +15,20 @@ from formation_env.render.view import RenderView
 
 _PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
+GOAL_MARKER = "*"
+"""The goal's glyph in :func:`plot_trajectories` (event markers should use others)."""
+
+EVENT_MARKERS: tuple[str, ...] = ("D", "^", "v", "P", "h", "<", ">", "p")
+"""Glyphs for successive events (Form Changes ...) in trajectory plots: none is the goal's star."""
+
+
+def event_marker(text: str, index: int) -> str:
+    """The glyph of the ``index``-th event of an episode: ``"X"`` for a collision, else
+    :data:`EVENT_MARKERS` in turn (so two Form Changes, and a Form Change and the goal, differ)."""
+    if text.startswith("collision"):
+        return "X"
+    return EVENT_MARKERS[index % len(EVENT_MARKERS)]
+
 
 def plot_trajectories(
     true_xy: np.ndarray,
@@ -30,7 +44,8 @@ def plot_trajectories(
 
     True traces are solid, estimated traces dashed in the same colour; a circle marks each start
     and a square each end. Arena, obstacles, walls, the goal (with its tolerance) and the leader's
-    reference path come from ``view`` when given. The axes have equal aspect and are in metres.
+    reference path come from ``view`` when given. The axes have equal aspect and are in metres;
+    the legend is placed right of the axes (outside the data).
 
     Args:
         true_xy: (T, N, 2) true positions [m] (NaN entries are gaps).
@@ -41,7 +56,8 @@ def plot_trajectories(
         view: a :class:`RenderView` giving the static scene, or None.
         markers: ``(time_index, label, matplotlib_marker)`` triples; each marker is drawn on every
             robot's trace at that index (negative indices count from the end) and labelled once
-            in the legend.
+            in the legend. The goal is drawn with :data:`GOAL_MARKER` (``"*"``): give events other
+            glyphs (:func:`event_marker`).
         title: figure title.
 
     Returns:
@@ -85,7 +101,7 @@ def plot_trajectories(
 
     leader_of = view.leader_of if (view is not None and len(view.agents) == n) else None
     colors = agent_colors(agents, leader_of)
-    fig = Figure(figsize=(7.0, 6.0), dpi=120)
+    fig = Figure(figsize=(8.0, 5.0), dpi=120)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     try:
@@ -143,7 +159,8 @@ def plot_trajectories(
                             zorder=2,
                         )
                     )
-                ax.scatter([g[0]], [g[1]], marker="*", s=160, c=_GOAL_COLOR, edgecolors="k", label="goal", zorder=6)
+                ax.scatter([g[0]], [g[1]], marker=GOAL_MARKER, s=160, c=_GOAL_COLOR, edgecolors="k", label="goal",
+                           zorder=6)
             # limits: the arena, widened to every finite trace point
             pts = (
                 true_xy.reshape(-1, 2)
@@ -197,10 +214,11 @@ def plot_trajectories(
         ax.grid(True, alpha=0.3)
         if title:
             ax.set_title(title)
-        ax.legend(loc="best", fontsize=8, framealpha=0.8)
+        # the legend sits right of the axes, never over the data; the saved figure grows to hold it
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=8, frameon=False)
         fig.tight_layout()
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=suffix[1:])
+            fig.savefig(tmp, format=suffix[1:], bbox_inches="tight")
     finally:
         fig.clear()
     return path
