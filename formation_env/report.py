@@ -221,7 +221,7 @@ def _run_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
 # bench report
 # ----------------------------------------------------------------------------------------------
 def _bench_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
-    from formation_env.bench import RESULT_COLUMNS, _slug, load_bench, summarise, write_bench_figures
+    from formation_env.bench import RESULT_COLUMNS, _slug, figures_current, load_bench, summarise, write_bench_figures
 
     manifest, records = load_bench(folder)
     title = "formation_env benchmark"
@@ -254,8 +254,8 @@ def _bench_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
     scenarios = list(dict.fromkeys(r["scenario"] for r in records))
     expected = [figs / "summary_heatmap.png"] + [figs / f"{k}_{_slug(s)}.png" for s in scenarios
                                                  for k in ("matrix", "boxplot")]
-    if not all(p.is_file() for p in expected):
-        write_bench_figures(records, figs)
+    if not (figures_current(figs, records) and all(p.is_file() for p in expected)):
+        write_bench_figures(records, figs)  # missing, or drawn from other cells (an earlier bench here)
     doc.heading("Figures")
     doc.media(figs / "summary_heatmap.png", "Mean MDE and MAX [mm] per scenario and policy.")
     for s in scenarios:

@@ -306,3 +306,21 @@ def test_bench_report_html_and_markdown(tmp_path):
     links = [line.split("](")[1].split(")")[0] for line in md.splitlines() if line.startswith("![")]
     assert len(links) == 5 and all((tmp_path / link).is_file() for link in links)
     assert "| scenario | policy |" in md
+
+
+def test_report_never_embeds_figures_of_an_earlier_bench_in_the_same_folder(tmp_path):
+    """Bench 1 (seed 0) draws figures; bench 2 into the same folder (seed 1, another scenario, no
+    figures) must not be reported with bench 1's heat maps."""
+    from formation_env import report
+
+    bench.run_bench(tmp_path, [LISS], ["cartesian"], [0], overrides=TINY, backend="serial", progress=False)
+    figs = tmp_path / "figures"
+    first = (figs / "figures.json").read_text()
+    assert (figs / f"matrix_{bench._slug(LISS)}.png").is_file()
+    second = bench.run_bench(tmp_path, ["random"], ["cartesian"], [1], overrides=TINY, backend="serial",
+                             progress=False, figures=False)
+    assert not bench.figures_current(figs, second.records)  # the folder still holds bench 1's figures
+    report.write_report(tmp_path, "md")
+    assert bench.figures_current(figs, second.records) and (figs / "figures.json").read_text() != first
+    assert not (figs / f"matrix_{bench._slug(LISS)}.png").exists()  # bench 1's matrix figure is gone
+    assert (figs / "matrix_random.png").is_file()
