@@ -71,6 +71,7 @@ if str(Path(__file__).resolve().parent) not in sys.path:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from formation_env.errors import ConfigError  # noqa: E402
+from formation_env.progress import Progress  # noqa: E402
 
 DEFAULTS: dict[str, Any] = {
     "name": "run",
@@ -281,6 +282,16 @@ def _eval_callback_class() -> type:
             self.history: list[dict[str, Any]] = []
             self.stopped_by_budget = False
 
+        def evaluate_with_bar(self) -> dict[str, Any]:
+            """:meth:`evaluate`, shown beside the bar while it runs and with its result after."""
+            n = len(self.cfg["eval"]["seeds"])
+            if self.bar is not None:
+                self.bar.update(f"evaluating ({n} episodes) ...", n=0)
+            rec = self.evaluate()
+            if self.bar is not None:
+                self.bar.update(f"eval MDE {rec['mde_mm']:.1f} mm (best {self.best:.1f})", n=0)
+            return rec
+
         def evaluate(self) -> dict[str, Any]:
             from evaluate import episode_row, run_model_episode, summarise
 
@@ -328,9 +339,11 @@ def _eval_callback_class() -> type:
                 self.model.save(self.out / "best_model.zip")
             return rec
 
+        bar: Any = None  # a formation_env.progress.Progress that shows the evaluations
+
         def _on_step(self) -> bool:
             if self.next_eval is not None and self.num_timesteps >= self.next_eval:
-                self.evaluate()
+                self.evaluate_with_bar()
                 while self.next_eval <= self.num_timesteps:
                     self.next_eval += self.every
             if self.budget_s and time.perf_counter() - self.t0 > self.budget_s:
@@ -339,6 +352,34 @@ def _eval_callback_class() -> type:
             return not (self.stop_after and self.num_timesteps >= self.stop_after)
 
     return FormationEvalCallback
+
+
+def planned_steps(model: Any, total: int) -> int:
+    """The environment steps SB3's ``learn(total)`` really runs: on-policy algorithms collect whole
+    rollouts of ``n_steps * num_envs`` transitions, off-policy ones ``num_envs`` per env step, so
+    ``total`` is rounded up to that multiple (30,000 with PPO's 2,048 x 15 rows is 30,720)."""
+    per = int(model.n_envs) * int(getattr(model, "n_steps", 1) or 1)
+    return -(-int(total) // per) * per
+
+
+def _progress_callback_class() -> type:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StepProgress(BaseCallback):
+        """Counts the model's environment steps on a :class:`formation_env.progress.Progress` bar."""
+
+        def __init__(self, bar: Any) -> None:
+            super().__init__()
+            self.bar, self.shown = bar, 0
+
+        def _on_step(self) -> bool:
+            n = int(self.num_timesteps) - self.shown
+            if n > 0:
+                self.bar.update(n=n)
+                self.shown += n
+            return True
+
+    return StepProgress
 
 
 # --------------------------------------------------------------------------------------------
@@ -371,16 +412,21 @@ def train(
     every = int(cfg["eval"]["every_steps"])
     evaluator = _eval_callback_class()(cfg, out, every, float(cfg["wall_budget_s"]))
     callbacks.append(evaluator)
+    total = planned_steps(model, int(cfg["total_steps"]))
+    if cfg.get("stop_after_steps"):  # the callback stops at the first env step past it, mid-rollout
+        n_envs = int(model.n_envs)
+        total = min(total, -(-int(cfg["stop_after_steps"]) // n_envs) * n_envs)
+    bar = Progress(total, progress_bar, desc=f"train {cfg['name']}", unit="step")
+    evaluator.bar = bar
+    callbacks.append(_progress_callback_class()(bar))
     t0 = time.perf_counter()
-    model.learn(
-        int(cfg["total_steps"]),
-        callback=CallbackList(callbacks),
-        progress_bar=progress_bar,
-        tb_log_name="run",
-    )
-    learn_s = time.perf_counter() - t0
-    model.save(out / "final_model.zip")
-    final = evaluator.evaluate() if final_eval and cfg["eval"]["seeds"] else None
+    try:
+        model.learn(int(cfg["total_steps"]), callback=CallbackList(callbacks), tb_log_name="run")
+        learn_s = time.perf_counter() - t0
+        model.save(out / "final_model.zip")
+        final = evaluator.evaluate_with_bar() if final_eval and cfg["eval"]["seeds"] else None
+    finally:
+        bar.close()
     if final is not None and not (out / "best_model.zip").exists():
         model.save(out / "best_model.zip")
     summary = {

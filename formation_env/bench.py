@@ -33,6 +33,7 @@ import difflib
 import hashlib
 import importlib.util
 import json
+import logging
 import math
 import os
 import re
@@ -702,7 +703,10 @@ def _execute_ray(todo: Sequence[Cell], payloads: Mapping[str, Any], by_key: Mapp
                  address: str | None, on_done: Callable[[Cell, dict[str, Any]], None],
                  ray_init: Mapping[str, Any] | None) -> None:
     ray = _require_ray()
-    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
+    # logging_level WARNING: Ray's INFO start-up line ("Started a local Ray instance") would print into
+    # the progress bar on stderr
+    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True,
+                              "logging_level": logging.WARNING}
     if address is None:
         # a local one-node instance: workers import formation_env from this checkout
         root = str(Path(__file__).resolve().parents[1])
@@ -1057,8 +1061,6 @@ figures of the run it describes from those of an earlier bench into the same fol
 
 def figures_fingerprint(records: Sequence[Mapping[str, Any]]) -> str:
     """A digest of the cell records a set of figures shows (their keys and metric values)."""
-    import hashlib
-
     payload = json.dumps([[r.get("key"), r.get("mde_mm"), r.get("max_mm")] for r in records], default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 

@@ -43,10 +43,12 @@ def test_ray_backend_runs_the_same_cells_and_resumes(tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "ray"
     args = ["bench", "--scenarios", LISS, "--policies", "cartesian,l-psi", "--seeds", "2", "--max-cycles", "6",
-            "--backend", "ray", "--workers", "2", "--out", str(out), "--no-progress", "--no-figures"]
+            "--backend", "ray", "--workers", "2", "--out", str(out), "--no-figures"]
     r = cli(*args)
     assert r.returncode == 0, r.stderr
     assert "4 cells: 4 ran, 0 skipped" in r.stdout
+    assert "4/4" in r.stderr and "Started a local Ray instance" not in r.stderr  # nothing prints into the bar
+    args.append("--no-progress")
     rows = list(csv.DictReader((out / "results.csv").open()))
     serial = bench.run_bench(tmp_path / "serial", [LISS], ["cartesian", "l-psi"], [0, 1], overrides={"max_cycles": 6},
                              backend="serial", progress=False, figures=False)

@@ -261,3 +261,29 @@ def test_stop_after_steps_stops_early_but_keeps_the_schedule(tmp_path):
     assert train.main([str(cfg_path), "--out", str(tmp_path), "--no-progress"]) == 0
     summary = json.loads((tmp_path / "tiny" / "seed_3" / "summary.json").read_text())
     assert summary["timesteps"] == 210 and summary["stopped_by_budget"] is False
+
+
+def test_training_bar_counts_the_steps_learn_really_runs_and_shows_evaluations(tmp_path, monkeypatch):
+    """total_steps 450 with 10 rows x 20-step rollouts runs 600 steps: the bar's total is 600 (not
+    450, and no overshoot past it), it ends at 600 and names each evaluation."""
+    seen = {}
+
+    class Spy(train.Progress):
+        def __init__(self, total, enabled=True, desc="", unit="it"):
+            super().__init__(total, False, desc, unit)
+            self.labels = []
+            seen["bar"] = self
+
+        def update(self, label="", n=1):
+            super().update(label, n)
+            if label:
+                self.labels.append(label)
+
+    monkeypatch.setattr(train, "Progress", Spy)
+    cfg_path = _tiny_config(tmp_path, total_steps=450, checkpoint_every=0)
+    assert train.main([str(cfg_path), "--out", str(tmp_path)]) == 0
+    bar = seen["bar"]
+    summary = json.loads((tmp_path / "tiny" / "seed_3" / "summary.json").read_text())
+    assert summary["timesteps"] == 600 and bar.total == 600 and bar.done == 600
+    assert sum(lbl.startswith("evaluating (1 episodes)") for lbl in bar.labels) == 4  # 200, 400, 600, final
+    assert any(lbl.startswith("eval MDE ") for lbl in bar.labels)
