@@ -196,6 +196,7 @@ def plot_curves(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), dpi=90)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -217,6 +218,7 @@ def plot_curves(
             )
     for ax, name in zip(axes, ("MDE (RMS, mean over pairs) [mm]", "MAX [mm]")):
         ax.set_xlabel("environment steps (agent transitions)")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 200k, not 200000 (labels would collide)
         ax.set_ylabel(name)
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
