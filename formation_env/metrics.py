@@ -69,14 +69,14 @@ def step_metrics(params: WorldParams, state: WorldState) -> dict[str, np.ndarray
 
 
 def world_step_metrics(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, float]:
-    """:func:`step_metrics` of one world as Python floats (what ``infos[agent]["step_metrics"]`` holds)."""
+    """:func:`step_metrics` of one world as Python floats (keys of every agent's infos)."""
     worst, mde, mx = _running(params, state)[:, world].tolist()
     collisions = float(state.robot_collision_events.item(world) + state.obstacle_collision_events.item(world))
     return dict(zip(STEP_METRIC_NAMES, (worst, mde, mx, collisions, state.min_clearance.item(world))))
 
 
 def episode_summary(params: WorldParams, state: WorldState, world: int = 0) -> dict[str, Any]:
-    """The episode summary of one world as plain Python values (what ``infos[a]["metrics"]`` holds).
+    """The episode summary of one world as plain Python values (``env.episode_metrics()[agent]``).
 
     Keys: ``mde`` (mean over pairs of RMS, m), ``mde_sq`` (mean over pairs of mean square, m^2),
     ``mde_sq_horizon`` (m^2, normalised by the fixed horizon), ``max`` (m), the full (N, N) matrices

@@ -18,7 +18,7 @@ The formation leader (robot 0) gets
     r_tracking  = -w_tracking * |p_0 - p_ref(t)|^2 dt / T_h            (trajectory leaders)
     r_formation = w_leader_formation * mean over followers of (r_mde + r_max)
     r_coll      as above.
-``infos[agent]["reward_terms"]`` lists the terms; they sum to the step reward.
+``infos[agent]["reward_<term>"]`` hold the terms (:data:`TERM_NAMES`); they sum to the step reward.
 """
 
 from __future__ import annotations

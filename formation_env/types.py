@@ -6,7 +6,7 @@ body frame of a robot has x forward and y to the left. World headings are wrappe
 A :class:`SensorPacket` is what one robot knows at one step. It is the single source of both the
 flat observation vector given to learning agents and the input of the scripted policies. It holds
 no ground truth: privileged, clearly labelled ground truth is given separately in
-``infos[agent]["privileged"]`` for logging and plots only.
+``infos[agent]["true_x" | "true_y" | "true_theta"]`` for logging and plots only.
 """
 
 from __future__ import annotations
