@@ -58,3 +58,22 @@ def test_readme_submodules_are_attributes_and_load_lazily():
     assert lines[0] == "[]"
     assert lines[1] == "BatchedFormationEnv FollowerEnv True Renderer False"
     assert lines[2] == "module 'formation_env' has no attribute 'not_a_module'"
+
+
+def test_framework_views_without_their_framework_name_the_install_command():
+    code = (
+        "import sys\n"
+        "sys.modules.update(dict.fromkeys(('torchrl', 'tensordict', 'benchmarl')))\n"
+        "import formation_env\n"
+        "for name in ('torchrl', 'benchmarl'):\n"
+        "    try:\n"
+        "        getattr(formation_env, name)\n"
+        "    except formation_env.DependencyNotInstalled as exc:\n"
+        "        print(type(exc).__name__, exc)\n"
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert len(lines) == 2
+    assert 'pip install "formation-env[torchrl]"' in lines[0]
+    assert 'pip install -e ".[benchmarl]"' in lines[1] and "its own venv" in lines[1]
