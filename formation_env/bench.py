@@ -417,7 +417,8 @@ def model_overrides(spec: PolicySpec) -> dict[str, Any]:
 
 
 def _run_model_episode(spec: PolicySpec, scenario: Any, seed: int, leader_policy: str | None,
-                       record_frames: bool, frame_every: int, overrides: Mapping[str, Any]) -> Any:
+                       record_frames: bool, frame_every: int, overrides: Mapping[str, Any],
+                       on_step: Callable[[int], None] | None = None) -> Any:
     """One logged episode in which a trained model drives its learning agents (shared policy).
 
     Runs :func:`formation_env.run_episode` with a :class:`~formation_env.episode.ModelPolicy` for the
@@ -447,7 +448,7 @@ def _run_model_episode(spec: PolicySpec, scenario: Any, seed: int, leader_policy
     learned = ModelPolicy(model, deterministic=True, name=f"model:{spec.label}")
     policies = {**specs, **dict.fromkeys(learners, learned)}
     return run_episode(cfg, policies, seed=seed, policy_params=run_cfg.get("policy_params"),
-                       record_frames=record_frames, frame_every=frame_every)
+                       record_frames=record_frames, frame_every=frame_every, on_step=on_step)
 
 
 def _load(scenario: Any, overrides: Mapping[str, Any]) -> Any:
@@ -458,8 +459,10 @@ def _load(scenario: Any, overrides: Mapping[str, Any]) -> Any:
 
 def run_policy_episode(scenario: Any, policy: str | PolicySpec, seed: int = 0, *, leader_policy: str | None = None,
                        record_frames: bool = False, frame_every: int = 1,
-                       overrides: Mapping[str, Any] | None = None) -> Any:
-    """One episode with a registered policy (via :func:`formation_env.run_episode`) or a trained model.
+                       overrides: Mapping[str, Any] | None = None,
+                       on_step: Callable[[int], None] | None = None) -> Any:
+    """One episode with a registered policy (via :func:`formation_env.run_episode`) or a trained model
+    (``on_step``: called with the step count after each step).
 
     Returns:
         :class:`formation_env.episode.EpisodeResult` (metrics, log, frames).
@@ -470,9 +473,9 @@ def run_policy_episode(scenario: Any, policy: str | PolicySpec, seed: int = 0, *
     ov = dict(overrides or {})
     if spec.is_model:
         return _run_model_episode(spec, scenario, seed, leader_policy, record_frames, frame_every,
-                                  _merge(model_overrides(spec), ov))
+                                  _merge(model_overrides(spec), ov), on_step)
     return formation_env.run_episode(scenario, spec.name, leader_policy=leader_policy, seed=seed,
-                                     record_frames=record_frames, frame_every=frame_every, **ov)
+                                     record_frames=record_frames, frame_every=frame_every, on_step=on_step, **ov)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1118,7 +1121,7 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
             (None keeps the frames' 640 px); gif_colors: GIF palette size (see
             :func:`formation_env.render.write_animation`).
         frame_every: record a frame every k steps (default: about 300 frames at most).
-        progress: a bar on stderr over the stages (episode, log, plot, animation, manifest).
+        progress: a bar on stderr counting the episode's steps, then naming each file as it is written.
 
     Returns:
         ``{"metrics": ..., "files": {name: path}}``.
@@ -1155,20 +1158,22 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
     _remove_stale_temps(out)
     record = video != "none"
     every = frame_every or max(1, math.ceil(cfg.max_cycles / 300))
-    bar = Progress(5 if record else 4, progress, desc="run", unit="stage")
+    # the bar counts the episode's steps (max_cycles; an early end fills the rest), then names each file
+    bar = Progress(int(cfg.max_cycles), progress, desc="run", unit="step")
     try:
         t0 = time.perf_counter()
         result = run_policy_episode(scen, spec, seed, leader_policy=leader_policy, record_frames=record,
-                                    frame_every=every, overrides=ov)
+                                    frame_every=every, overrides=ov, on_step=lambda k: bar.update(n=1))
         wall = time.perf_counter() - t0
-        bar.update(f"episode: {result.metrics['steps']} steps")
+        bar.update(f"episode ended at step {result.metrics['steps']}; writing the log",
+                   n=max(0, int(cfg.max_cycles) - bar.done))
         log = result.log
         files: dict[str, Path] = {}
         metrics = _jsonable({**result.metrics, "events": [list(e) for e in log.events], "wall_s": round(wall, 3),
                              "policy_label": spec.label, "overrides": ov})
         files["metrics"] = atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
         files["log"] = write_table(log.to_records(), out / f"log.{table_format}", table_format, LOG_COLUMNS)
-        bar.update("per-step log")
+        bar.update("writing the trajectory plot", n=0)
         from formation_env.pettingzoo_env import FormationParallelEnv
 
         env = FormationParallelEnv(cfg)
@@ -1180,16 +1185,16 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
         files["trajectories"] = plot_trajectories(log.true_pose[..., :2], log.agents, out / "trajectories.png",
                                                   estimated_xy=log.est_pose[..., :2], view=view, markers=markers,
                                                   title=f"{cfg.name} · {spec.label} · seed {seed}")
-        bar.update("trajectory plot")
+        if record and result.frames:
+            bar.update(f"writing the {video} ({len(result.frames)} frames)", n=0)
         if record and result.frames:
             files["video"] = write_animation(result.frames, out / f"episode.{video}", fps=fps, max_width=video_width,
                                              colors=gif_colors)
-            bar.update(f"{video}: {len(result.frames)} frames")
-        manifest = {"kind": "run", "scenario": scenario, "policy": spec.label, "seed": seed, "overrides": ov,
+            manifest = {"kind": "run", "scenario": scenario, "policy": spec.label, "seed": seed, "overrides": ov,
                     "leader_policy": leader_policy, "files": {k: p.name for k, p in files.items()},
                     "created": time.strftime("%Y-%m-%dT%H:%M:%S")}
         files["manifest"] = atomic_write_text(out / "run.json", json.dumps(manifest, indent=2))
-        bar.update("run.json")
+        bar.update("done", n=0)
     finally:
         bar.close()
     return {"metrics": metrics, "files": files}

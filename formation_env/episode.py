@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -170,6 +170,7 @@ def run_episode(
     policy_params: Mapping[str, Mapping[str, Any]] | None = None,
     record_frames: bool = False,
     frame_every: int = 1,
+    on_step: Callable[[int], None] | None = None,
     **overrides: Any,
 ) -> EpisodeResult:
     """Run one episode with scripted policies and return its metrics and per-step log.
@@ -183,6 +184,7 @@ def run_episode(
         seed: the env seed (every random draw, the policies' generators included, follows it).
         policy_params: keyword arguments per agent id or per policy name.
         record_frames: collect rgb frames every ``frame_every`` steps.
+        on_step: called with the number of steps taken after each step (progress bars).
         **overrides: validated scenario overrides (``max_cycles``, ``pose_source``, ...).
 
     Returns:
@@ -249,6 +251,8 @@ def run_episode(
         packets = env.packets()
         w = env.world
         actions_log.append(np.array([actions[a] for a in agents], dtype=np.float64))
+        if on_step is not None:
+            on_step(len(actions_log))
         commands_log.append(w.command[0].copy())
         rewards_log.append(np.array([rew[a] for a in agents]))
         if w.new_collisions[0].any():

@@ -41,8 +41,8 @@ class Progress:
         if not self.enabled:
             return
         if self._bar is not None:
-            if label:
-                self._bar.set_postfix_str(label[:60], refresh=False)
+            if label:  # a label-only update (n=0: "evaluating ...") is drawn at once
+                self._bar.set_postfix_str(label[:60], refresh=n == 0)
             self._bar.update(n)
         else:
             print(f"{self.desc + ' ' if self.desc else ''}[{self.done}/{self.total}] {label}".rstrip(),

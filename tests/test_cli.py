@@ -291,3 +291,12 @@ def test_trained_model_as_policy_in_run_and_bench(trained_run, tmp_path):
     code, _, err = run_main("run", LISS, "--policy", str(trained_run), "--max-cycles", "3", "--video", "none",
                             "--set", "observation.include_goal=true", "--out", str(tmp_path / "x"))
     assert code == 2 and "expects observations of shape" in err and err.count("\n") == 1
+
+
+def test_run_progress_bar_counts_the_episode_steps(tmp_path, capsys):
+    from formation_env.bench import run_single
+
+    run_single(LISS, "cartesian", tmp_path / "o", overrides={"max_cycles": 12}, video="gif", progress=True)
+    err = capsys.readouterr().err
+    assert "12/12" in err and "13/12" not in err  # one tick per step, no overshoot
+    assert "writing the gif (13 frames)" in err
