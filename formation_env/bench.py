@@ -1187,10 +1187,9 @@ def run_single(scenario: str, policy: str, out: str | Path, *, seed: int = 0,
                                                   title=f"{cfg.name} · {spec.label} · seed {seed}")
         if record and result.frames:
             bar.update(f"writing the {video} ({len(result.frames)} frames)", n=0)
-        if record and result.frames:
             files["video"] = write_animation(result.frames, out / f"episode.{video}", fps=fps, max_width=video_width,
                                              colors=gif_colors)
-            manifest = {"kind": "run", "scenario": scenario, "policy": spec.label, "seed": seed, "overrides": ov,
+        manifest = {"kind": "run", "scenario": scenario, "policy": spec.label, "seed": seed, "overrides": ov,
                     "leader_policy": leader_policy, "files": {k: p.name for k, p in files.items()},
                     "created": time.strftime("%Y-%m-%dT%H:%M:%S")}
         files["manifest"] = atomic_write_text(out / "run.json", json.dumps(manifest, indent=2))
