@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import math
 import types
 import typing
@@ -22,8 +23,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import yaml
 
+from formation_env import scenario_checks
 from formation_env.errors import ConfigError, ScenarioFileError
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
@@ -98,7 +101,8 @@ class RobotConfig:
 
 @dataclass(frozen=True)
 class RobotsConfig:
-    """The formation leader and its followers (``followers`` may be a list or ``{count: N, ...}``)."""
+    """The formation leader and its followers (``followers`` is a list of :class:`RobotConfig` mappings;
+    for N identical followers of a wedge/column/line shape use the ``n_followers`` override)."""
 
     leader: RobotConfig = field(default_factory=RobotConfig)
     followers: tuple[RobotConfig, ...] = (RobotConfig(), RobotConfig())
@@ -356,6 +360,35 @@ def _convert(tp: Any, value: Any, where: str, scale: float, unit: float = 1.0) -
     raise TypeError(f"unsupported config type {tp!r} at {where}")  # pragma: no cover - schema bug
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _plain(value: Any, where: str, depth: int = 0) -> Any:
+    """Copy of a user mapping with NumPy scalars and arrays as Python values (bools stay bools).
+
+    Raises:
+        ConfigError: nesting deeper than :data:`~formation_env.scenario_checks.MAX_NESTING` (also
+            catches a mapping that contains itself).
+    """
+    if depth > scenario_checks.MAX_NESTING:
+        raise ConfigError(f"{where} nests deeper than {scenario_checks.MAX_NESTING} levels")
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "biuf":
+            raise ConfigError(f"{where} must hold numbers, got an array of dtype {value.dtype}")
+        value = value.tolist()
+    if isinstance(value, (np.bool_, np.integer, np.floating)):
+        return value.item()
+    if isinstance(value, np.str_):
+        return str(value)
+    if isinstance(value, Mapping):
+        return {k: _plain(v, f"{where}.{k}", depth + 1) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, f"{where}[{i}]", depth + 1) for i, v in enumerate(value)]
+    return copy.deepcopy(value)
+
+
 def from_mapping(cls: type, data: Any, where: str = "scenario", scale: float = 1.0) -> Any:
     """Build dataclass ``cls`` from a mapping, checking keys, types and finiteness.
 
@@ -363,7 +396,7 @@ def from_mapping(cls: type, data: Any, where: str = "scenario", scale: float = 1
     """
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where} must be a mapping, got {_describe(data)}")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = [k for k in data if k not in fields]
     if unknown:
@@ -434,6 +467,10 @@ def _validate(cfg: ScenarioConfig) -> None:
             raise ConfigError(f"scenario.sonar.{name} must be >= 0, got {getattr(s, name)}")
     if not 0 <= s.dropout_probability <= 1:
         raise ConfigError(f"scenario.sonar.dropout_probability must be in [0, 1], got {s.dropout_probability}")
+    if not 0 <= s.dropout_critical_angle_deg <= 90:
+        raise ConfigError(
+            f"scenario.sonar.dropout_critical_angle_deg must be in [0, 90] deg, got {s.dropout_critical_angle_deg}"
+        )
     _positive(s.fire_interval, "scenario.sonar.fire_interval")
     _positive(cfg.task.goal_tolerance, "scenario.task.goal_tolerance")
     _positive(cfg.formation.spacing, "scenario.formation.spacing")
@@ -458,9 +495,12 @@ def _validate(cfg: ScenarioConfig) -> None:
             lo, hi = getattr(p, name)
             if not 0 < lo <= hi:
                 raise ConfigError(f"scenario.procedural.{name} must satisfy 0 < min <= max, got {[lo, hi]}")
+        if p.clearance < 0:
+            raise ConfigError(f"scenario.procedural.clearance must be >= 0 m, got {p.clearance}")
     j = cfg.start_jitter
     if j.position < 0 or j.heading_deg < 0:
         raise ConfigError(f"scenario.start_jitter values must be >= 0, got {j.position}, {j.heading_deg}")
+    scenario_checks.check_scenario(cfg)
 
 
 def _validate_obstacle(ob: ObstacleConfig, where: str) -> None:
@@ -516,18 +556,57 @@ def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
+_BOMS = ((b"\x00\x00\xfe\xff", "utf-32-be"), (b"\xff\xfe\x00\x00", "utf-32-le"), (b"\xef\xbb\xbf", "utf-8-sig"),
+         (b"\xfe\xff", "utf-16-be"), (b"\xff\xfe", "utf-16-le"))
+
+
+def _decode(raw: bytes, path: Path) -> str:
+    """Text of a YAML file: UTF-8, or UTF-16/32 with a byte-order mark (the encodings YAML allows)."""
+    encoding = next((enc for bom, enc in _BOMS if raw.startswith(bom)), "utf-8")
+    body = raw[3:] if encoding == "utf-8-sig" else raw[2:] if encoding.startswith("utf-16") else raw
+    body = raw[4:] if encoding.startswith("utf-32") else body
+    try:
+        return body.decode(encoding.replace("-sig", ""))
+    except UnicodeDecodeError as exc:
+        line = body[: exc.start].count(b"\n") + 1
+        raise ScenarioFileError(
+            f"scenario file {str(path)!r} is not valid {encoding.replace('-sig', '').upper()} text (byte "
+            f"{body[exc.start:exc.start + 1]!r} at line {line}, byte offset {exc.start}); save it as UTF-8"
+        ) from None
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a scenario YAML file into a mapping (strict: duplicate keys and empty files are errors)."""
+    """Read a scenario YAML file into a mapping (strict: duplicate keys and empty files are errors).
+
+    The file must be UTF-8 (UTF-16/32 with a byte-order mark are read too) and nest at most
+    :data:`~formation_env.scenario_checks.MAX_NESTING` levels deep.
+    """
+    if str(path) == "":
+        raise ScenarioFileError("scenario path is empty")
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioFileError(f"scenario path {str(path)!r} is a directory, not a YAML file")
     if not path.is_file():
         raise ScenarioFileError(f"scenario file {str(path)!r} does not exist")
-    text = path.read_text(encoding="utf-8")
     try:
-        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - strict SafeLoader subclass
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioFileError(f"cannot read scenario file {str(path)!r}: {exc.strerror or exc}") from None
+    text = _decode(raw, path)
+    loader = _StrictLoader(text)
+    loader.name = str(path)  # marks (syntax errors, duplicate keys) name the file
+    try:
+        data = loader.get_single_data()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         raise ScenarioFileError(f"YAML syntax error in {str(path)!r}{at}: {exc}") from exc
+    except RecursionError:
+        raise ScenarioFileError(
+            f"scenario file {str(path)!r} nests too deeply (at most {scenario_checks.MAX_NESTING} levels)"
+        ) from None
+    finally:
+        loader.dispose()
     if not isinstance(data, dict):
         raise ScenarioFileError(
             f"scenario file {str(path)!r} must hold a mapping at top level, got {type(data).__name__}"
@@ -541,9 +620,13 @@ def list_scenarios() -> list[str]:
 
 
 def _deep_merge(base: dict, extra: Mapping) -> dict:
+    """``base`` with ``extra`` merged in key by key; a mapping whose ``type`` changes is replaced whole
+    (switching a Lissajous trajectory to a circle must not keep the Lissajous parameters)."""
     out = copy.deepcopy(base)
     for key, value in extra.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+        old = out.get(key)
+        if isinstance(value, Mapping) and isinstance(old, Mapping) and value.get("type", old.get("type")) == old.get(
+                "type"):
             out[key] = _deep_merge(out[key], value)
         else:
             out[key] = copy.deepcopy(value)
@@ -562,15 +645,22 @@ def _apply_shortcuts(data: dict, overrides: dict) -> dict:
             raise ConfigError(f"n_followers must be an integer, got {_describe(n)}")
         if n < 1:
             raise ConfigError(f"n_followers must be >= 1, got {n}")
+        if n + 1 > scenario_checks.MAX_ROBOTS:
+            raise ConfigError(
+                f"n_followers={n} gives {n + 1} robots; at most {scenario_checks.MAX_ROBOTS} robots are supported"
+            )
         robots = dict(data.get("robots", {}))
-        followers = list(robots.get("followers", [{}, {}]))
-        shape = data.get("formation", {}).get("shape", "wedge")
+        followers = robots.get("followers", [{}, {}])
+        followers = list(followers) if isinstance(followers, (list, tuple)) else [{}]
+        formation = overrides.get("formation") if isinstance(overrides.get("formation"), Mapping) else {}
+        shape = formation.get("shape", data.get("formation", {}).get("shape", "wedge"))
         if shape not in ("wedge", "column", "line_abreast") and n != len(followers):
             raise ConfigError(
                 f"n_followers={n} does not fit formation.shape '{shape}' with {len(followers)} followers; "
                 "use a wedge, column or line_abreast shape to change the robot count"
             )
-        template = {k: v for k, v in (followers[0] if followers else {}).items() if k not in ("start", "offset")}
+        first = followers[0] if followers and isinstance(followers[0], Mapping) else {}
+        template = {k: v for k, v in first.items() if k not in ("start", "offset")}
         robots["followers"] = [dict(template) for _ in range(n)]
         data = {**data, "robots": robots}
     if "pose_source" in overrides:
@@ -605,20 +695,23 @@ def load_scenario(scenario: str | Path | Mapping[str, Any] | ScenarioConfig = "f
     if isinstance(scenario, ScenarioConfig):
         data = scenario.to_dict()
     elif isinstance(scenario, Mapping):
-        data = copy.deepcopy(dict(scenario))
+        data = _plain(scenario, "scenario")
     elif isinstance(scenario, (str, Path)):
         text = str(scenario)
+        if text.strip() == "":
+            raise ConfigError("scenario must be a packaged name or a YAML path, got an empty string")
         if text in list_scenarios():
             data = read_yaml(SCENARIO_DIR / f"{text}.yaml")
         elif text.endswith((".yaml", ".yml")) or Path(text).exists():
-            data = read_yaml(text)
+            data = _plain(read_yaml(text), "scenario")
         else:
             close = difflib.get_close_matches(text, list_scenarios(), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ConfigError(f"unknown scenario {text!r}{hint} (packaged: {list_scenarios()})")
     else:
         raise ConfigError(f"scenario must be a name, a path or a mapping, got {_describe(scenario)}")
-    data = _apply_shortcuts(data, overrides)
+    data = _apply_shortcuts(data, _plain(overrides, "override"))
+    scenario_checks.check_sizes(data)
     units = data.get("units", "m")
     if units not in ("m", "mm"):
         raise ConfigError(f"scenario.units must be one of ['m', 'mm'], got {units!r}")

@@ -154,6 +154,7 @@ class Circle(Trajectory):
 
 
 _TRAJECTORIES: dict[str, type[Trajectory]] = {"lissajous": Lissajous, "circle": Circle}
+_BUILTIN: dict[str, type[Trajectory]] = {}  # the packaged kinds, whose parameters follow ``_RULES``
 
 
 def register_trajectory(kind: str, cls: type[Trajectory]) -> None:
@@ -161,23 +162,130 @@ def register_trajectory(kind: str, cls: type[Trajectory]) -> None:
     _TRAJECTORIES[kind] = cls
 
 
-def make_trajectory(spec: Mapping[str, Any], start_pose: np.ndarray, where: str = "leader.trajectory") -> Trajectory:
-    """Build a trajectory from a scenario mapping ``{type: lissajous, amplitude: [3, 3], ...}``.
+# --------------------------------------------------------------------------------------------
+# parameter rules of the packaged kinds (checked before anything is built)
+# --------------------------------------------------------------------------------------------
+MAX_WAYPOINTS = 10_000
+"""Most waypoints a ``spline``/``waypoints`` path may have."""
+MAX_CONTROL_POINTS = 100_000
+"""Most B-spline control points (path length / ``spacing``) a spline path may have."""
+
+# rule per parameter: "positive" (finite, > 0), "finite", "nonzero" (finite, != 0), "pair" (two finite numbers),
+# "waypoints" (K >= 2 finite points), "map" (a built-in map name)
+_SPLINE_RULES = {"waypoints": "waypoints", "speed": "positive", "start_speed": "positive", "ramp_time": "positive",
+                 "spacing": "positive"}
+_RULES: dict[str, dict[str, str]] = {
+    "lissajous": {"amplitude": "pair", "omega": "positive", "ratio": "positive", "phase": "finite",
+                  "periods": "positive"},
+    "circle": {"radius": "nonzero", "speed": "positive", "laps": "positive"},
+    "spline": _SPLINE_RULES,
+    "waypoints": _SPLINE_RULES,
+    "planned": {**{k: v for k, v in _SPLINE_RULES.items() if k != "waypoints"}, "map": "map"},
+}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _check_number(value: Any, rule: str, where: str) -> float:
+    if not _is_number(value):
+        raise ConfigError(f"{where} must be a number, got {type(value).__name__} {value!r}")
+    x = float(value)
+    if not np.isfinite(x):
+        raise ConfigError(f"{where} must be a finite number, got {x}")
+    if rule == "positive" and not x > 0:
+        raise ConfigError(f"{where} must be > 0, got {x}")
+    if rule == "nonzero" and x == 0:
+        raise ConfigError(f"{where} must be non-zero (its sign sets the turn direction), got {x}")
+    return x
+
+
+def _check_points(value: Any, where: str, count: int | None) -> np.ndarray:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (list, tuple, np.ndarray)):
+        raise ConfigError(f"{where} must be a list of (x, y) points, got {type(value).__name__} {value!r}")
+    if count is None and len(value) > MAX_WAYPOINTS:
+        raise ConfigError(f"{where} has {len(value)} points; at most {MAX_WAYPOINTS} are supported")
+    rows = []
+    for k, item in enumerate(value if count is None else [value]):
+        here = f"{where}[{k}]" if count is None else where
+        if isinstance(item, (str, bytes, Mapping)) or not isinstance(item, (list, tuple, np.ndarray)) or len(item) != 2:
+            raise ConfigError(f"{here} must be a pair of numbers (x, y), got {item!r}")
+        rows.append([_check_number(v, "finite", f"{here}[{i}]") for i, v in enumerate(item)])
+    pts = np.asarray(rows, dtype=np.float64).reshape(-1, 2)
+    if count is None and len(pts) < 2:
+        raise ConfigError(f"{where} needs at least 2 points, got {len(pts)}")
+    return pts
+
+
+def check_trajectory_spec(spec: Any, where: str = "leader.trajectory") -> dict[str, Any]:
+    """Check a trajectory mapping without building it; returns its parameters (without ``type``).
+
+    Every parameter of a packaged kind is checked for type, finiteness and sign (see ``_RULES``);
+    the parameters of a kind added with :func:`register_trajectory` must be names its class accepts,
+    and their numbers finite.
 
     Raises:
-        ConfigError: unknown ``type`` or parameter, naming ``where``.
+        ConfigError: naming ``where`` and the parameter, the value and the rule.
     """
     import inspect
 
+    if not isinstance(spec, Mapping):
+        raise ConfigError(f"{where} must be a mapping with a 'type', got {type(spec).__name__} {spec!r}")
     params = dict(spec)
     kind = params.pop("type", None)
-    if kind not in _TRAJECTORIES:
+    if not isinstance(kind, str) or kind not in _TRAJECTORIES:
         raise ConfigError(f"{where}.type must be one of {sorted(_TRAJECTORIES)} (got {kind!r})")
     cls = _TRAJECTORIES[kind]
     accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "start_pose"}
     unknown = sorted(set(params) - accepted)
     if unknown:
         raise ConfigError(f"unknown key(s) {unknown} in {where} (type {kind!r} accepts {sorted(accepted)})")
+    rules = _RULES.get(kind) if cls is _BUILTIN.get(kind) else None
+    for name, value in params.items():
+        here = f"{where}.{name}"
+        rule = rules.get(name, "finite") if rules is not None else ("finite" if _is_number(value) else None)
+        if rule in ("positive", "finite", "nonzero"):
+            _check_number(value, rule, here)
+        elif rule == "pair":
+            _check_points(value, here, 2)
+        elif rule == "waypoints":
+            _check_points(value, here, None)
+        elif rule == "map":
+            from formation_env.planning import list_maps
+
+            if not isinstance(value, str) or value not in list_maps():
+                raise ConfigError(f"{here} must be one of the built-in maps {list_maps()}, got {value!r}")
+    if kind == "lissajous":
+        amp = params.get("amplitude", (3.0, 3.0))
+        w, r, ph = (float(params.get(k, d)) for k, d in (("omega", 0.03), ("ratio", 2.0), ("phase", 0.0)))
+        if np.hypot(float(amp[0]) * w, float(amp[1]) * r * w * np.cos(ph)) < 1e-9:
+            raise ConfigError(f"{where}: amplitude {list(amp)} with phase {ph} gives zero speed at t = 0 (no heading)")
+    if kind in ("spline", "waypoints", "planned"):
+        speed, start = float(params.get("speed", 0.2 if kind != "planned" else 0.25)), params.get("start_speed")
+        if start is not None and float(start) > speed:
+            raise ConfigError(f"{where}.start_speed must be <= speed ({speed}), got {float(start)}")
+        if "waypoints" in params:
+            pts = np.asarray(params["waypoints"], dtype=np.float64)
+            length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+            spacing = float(params.get("spacing", 0.5))
+            if length / spacing > MAX_CONTROL_POINTS:
+                raise ConfigError(
+                    f"{where}.spacing {spacing} m makes {length / spacing:.0f} control points on a {length:.1f} m "
+                    f"path; at most {MAX_CONTROL_POINTS} are supported (raise spacing)"
+                )
+    return params
+
+
+def make_trajectory(spec: Mapping[str, Any], start_pose: np.ndarray, where: str = "leader.trajectory") -> Trajectory:
+    """Build a trajectory from a scenario mapping ``{type: lissajous, amplitude: [3, 3], ...}``.
+
+    Raises:
+        ConfigError: unknown ``type`` or parameter, or a parameter that breaks its rule (see
+            :func:`check_trajectory_spec`), naming ``where``.
+    """
+    params = check_trajectory_spec(spec, where)
+    cls = _TRAJECTORIES[spec["type"]]
     try:
         return cls(np.asarray(start_pose, dtype=np.float64), **params)
     except (TypeError, ValueError, ZeroDivisionError) as exc:
@@ -430,3 +538,4 @@ class WaypointPath(SplinePath):
 register_trajectory("spline", SplinePath)
 register_trajectory("waypoints", WaypointPath)
 register_trajectory("planned", PlannedPath)
+_BUILTIN.update(_TRAJECTORIES)

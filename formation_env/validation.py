@@ -23,17 +23,63 @@ def validate_seed(seed: Any) -> int | None:
     return int(seed)
 
 
-def validate_action(agent: str, action: Any) -> np.ndarray:
-    """Check one normalised action: numeric, shape (2,), finite. Returns float64 (2,)."""
+_REAL_KINDS = "iuf"  # NumPy dtype kinds of real numbers (bool "b", complex "c" and text are refused)
+
+
+def _describe_kind(arr: np.ndarray) -> str:
+    return {"b": "bool", "c": "complex", "U": "text", "S": "bytes", "O": "object"}.get(arr.dtype.kind, str(arr.dtype))
+
+
+def as_real_array(value: Any, what: str) -> np.ndarray:
+    """``value`` as a float64 array if it holds only real numbers; raise InvalidActionError otherwise.
+
+    Bools, complex numbers, strings and other objects are refused, never coerced (``True`` is not
+    a speed and ``1+1j`` would silently lose its imaginary part).
+    """
+    if isinstance(value, (list, tuple)):
+        flat = list(value)
+        while flat and any(isinstance(x, (list, tuple)) for x in flat):
+            flat = [y for x in flat for y in (x if isinstance(x, (list, tuple)) else [x])]
+        bad = next((x for x in flat if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real)
+                    and not (isinstance(x, np.ndarray) and x.dtype.kind in _REAL_KINDS)), None)
+        if bad is not None:
+            raise InvalidActionError(f"{what} must hold real numbers, got {type(bad).__name__} {bad!r}")
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise InvalidActionError(f"{what} must hold real numbers, got {type(value).__name__} {value!r}")
     try:
-        arr = np.asarray(action, dtype=np.float64)
+        arr = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise InvalidActionError(f"action for {agent} must be numeric (v, omega), got {action!r}") from exc
+        raise InvalidActionError(f"{what} must be numeric, got {value!r}") from exc
+    if arr.dtype.kind not in _REAL_KINDS:
+        raise InvalidActionError(f"{what} must hold real numbers, got an array of {_describe_kind(arr)} values")
+    return arr.astype(np.float64, copy=False)
+
+
+def validate_action(agent: str, action: Any) -> np.ndarray:
+    """Check one normalised action: real numbers, shape (2,), finite. Returns float64 (2,)."""
+    arr = as_real_array(action, f"action for {agent} (v, omega)")
     if arr.shape != (2,):
         raise InvalidActionError(f"action for {agent}: expected shape (2,), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         kind = "NaN" if np.isnan(arr).any() else "inf"
         raise InvalidActionError(f"action for {agent} contains {kind}: {arr}")
+    return arr
+
+
+def validate_action_array(actions: Any, expected: tuple[int, ...], agents: Sequence[str]) -> np.ndarray:
+    """Check a batched action array: real numbers, shape ``expected`` (B, N, 2), finite. Returns float64.
+
+    Raises:
+        InvalidActionError: naming the dtype, the shape, or the world and agent of the first NaN/inf.
+    """
+    arr = as_real_array(actions, "actions")
+    if arr.shape != expected:
+        raise InvalidActionError(f"actions: expected shape {expected}, got {arr.shape}")
+    if not checks.all_finite(arr.reshape(-1, 2)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidActionError(
+            f"actions contain NaN/inf at world {bad[0]}, agent {agents[bad[1]]}: {arr[bad[0], bad[1]]}"
+        )
     return arr
 
 

@@ -2,12 +2,16 @@
 
 :class:`BatchedFormationEnv` is the fast path for vectorised training and benchmarks: actions and
 observations are arrays over (world, robot); finished worlds are reset in place and their final
-observation and episode summary are returned in ``info``. The SB3 ``VecEnv`` view
+observation and episode summary are returned in ``info``. Without auto-reset a finished world stays
+frozen until :meth:`BatchedFormationEnv.reset`: it is not stepped again, earns zero reward, keeps
+its terminated/truncated flag and final observation, and its episode summary is reported once, in
+the step that ended it. The SB3 ``VecEnv`` view
 (:mod:`formation_env.wrappers`) sits on top of it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -15,9 +19,10 @@ import numpy as np
 
 from formation_env import metrics, rewards
 from formation_env.config import ScenarioConfig, load_scenario
-from formation_env.errors import InvalidActionError, ResetNeededError
+from formation_env.errors import ResetNeededError
 from formation_env.observations import build_observations, observation_layout
-from formation_env.validation import validate_seed
+from formation_env.scenario_checks import MAX_WORLD_ROBOTS, MAX_WORLDS
+from formation_env.validation import validate_action_array, validate_seed
 from formation_env.world import WorldState, compile_world, replace_worlds, reset_world, step_world
 
 
@@ -27,7 +32,8 @@ class BatchedFormationEnv:
     Args:
         scenario: packaged name, YAML path, mapping or ScenarioConfig.
         num_worlds: B, the number of worlds.
-        auto_reset: reset finished worlds inside :meth:`step`.
+        auto_reset: reset finished worlds inside :meth:`step`; with ``False`` finished worlds stay
+            frozen (not stepped, zero reward, flags kept, summary reported once) until :meth:`reset`.
         **overrides: validated scenario overrides.
 
     Shapes: observations (B, N, D) float32, actions (B, N, 2) normalised, rewards (B, N),
@@ -36,9 +42,17 @@ class BatchedFormationEnv:
 
     def __init__(self, scenario: str | Path | dict | ScenarioConfig = "fujimori2018_large_obstacle",
                  num_worlds: int = 1, auto_reset: bool = True, **overrides: Any) -> None:
-        if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
+        if isinstance(num_worlds, (bool, np.bool_)) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
             raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
+        if num_worlds > MAX_WORLDS:
+            raise ValueError(f"num_worlds must be <= {MAX_WORLDS}, got {num_worlds}")
+        if not isinstance(auto_reset, (bool, np.bool_)):
+            raise TypeError(f"auto_reset must be true or false, got {type(auto_reset).__name__} {auto_reset!r}")
+        num_worlds, auto_reset = int(num_worlds), bool(auto_reset)
         self.config = load_scenario(scenario, **overrides)
+        if num_worlds * self.config.n_robots > MAX_WORLD_ROBOTS:
+            raise ValueError(f"num_worlds * n_robots must be <= {MAX_WORLD_ROBOTS}, got {num_worlds} x "
+                             f"{self.config.n_robots}")
         self.params = compile_world(self.config)
         self.layout = observation_layout(self.params)
         self.num_worlds = num_worlds
@@ -47,6 +61,7 @@ class BatchedFormationEnv:
         self._rng = np.random.default_rng()
         self.state: WorldState | None = None
         self._returns = np.zeros((num_worlds, self.params.n_robots))
+        self._frozen = np.zeros(num_worlds, dtype=bool)  # finished worlds without auto-reset
 
     @property
     def n_robots(self) -> int:
@@ -66,6 +81,7 @@ class BatchedFormationEnv:
             self.seed(seed)
         self.state = reset_world(self.params, self._rng, self.num_worlds)
         self._returns[:] = 0.0
+        self._frozen[:] = False
         return build_observations(self.params, self.state, self.layout)
 
     def observe(self) -> np.ndarray:
@@ -79,27 +95,27 @@ class BatchedFormationEnv:
         Returns:
             obs (B, N, D) — for reset worlds, the first observation of the new episode;
             rewards (B, N); terminated (B,); truncated (B,);
-            info with ``final_observation`` (B, N, D) (valid where done), ``done_worlds`` (K,),
-            ``episode_metrics`` (K summaries, each with per-agent ``returns``) and ``reward_terms``.
+            info with ``final_observation`` (B, N, D) (valid where done), ``done_worlds`` (K,) (the
+            worlds that finished in this step), ``episode_metrics`` (K summaries, each with per-agent
+            ``returns``) and ``reward_terms``. Without auto-reset, worlds that finished earlier stay
+            frozen: same observation and flags, zero reward, not in ``done_worlds`` again.
         """
         if self.state is None:
             raise ResetNeededError("reset() the batched env first")
-        actions = np.asarray(actions, dtype=np.float64)
-        expected = (self.num_worlds, self.n_robots, 2)
-        if actions.shape != expected:
-            raise InvalidActionError(f"actions: expected shape {expected}, got {actions.shape}")
-        if not np.all(np.isfinite(actions)):
-            bad = np.argwhere(~np.isfinite(actions))[0]
-            raise InvalidActionError(
-                f"actions contain NaN/inf at world {bad[0]}, agent {self.agents[bad[1]]}: {actions[bad[0], bad[1]]}"
-            )
+        actions = validate_action_array(actions, (self.num_worlds, self.n_robots, 2), self.agents)
         prev = self.state
         new = step_world(self.params, prev, actions, self._rng)
         reward, terms = rewards.compute_rewards(self.params, prev, new)
+        frozen = np.flatnonzero(self._frozen)
+        if frozen.size:  # finished worlds without auto-reset: keep their final state, earn nothing
+            new = replace_worlds(new, frozen, _take(prev, frozen))
+            reward = reward.copy()
+            reward[frozen] = 0.0
+            terms = {k: _zero_rows(v, frozen) for k, v in terms.items()}
         self._returns += reward
         obs = build_observations(self.params, new, self.layout)
         terminated, truncated = new.terminated.copy(), new.truncated.copy()
-        done = np.flatnonzero(terminated | truncated)
+        done = np.flatnonzero((terminated | truncated) & ~self._frozen)
         info: dict[str, Any] = {"reward_terms": terms, "done_worlds": done, "final_observation": obs,
                                 "episode_metrics": []}
         if done.size:
@@ -115,5 +131,26 @@ class BatchedFormationEnv:
                 obs = obs.copy()
                 obs[done] = build_observations(self.params, fresh, self.layout)
                 self._returns[done] = 0.0
+            else:
+                self._frozen[done] = True
         self.state = new
         return obs, reward, terminated, truncated, info
+
+
+def _take(state: WorldState, index: np.ndarray) -> WorldState:
+    """The worlds ``index`` (K,) of ``state`` as a K-world state (what :func:`replace_worlds` puts back)."""
+
+    def take(cur: object) -> object:
+        if dataclasses.is_dataclass(cur):
+            return type(cur)(**{f.name: take(getattr(cur, f.name)) for f in dataclasses.fields(cur) if f.init})
+        return np.asarray(cur)[index]
+
+    return take(state)
+
+
+def _zero_rows(value: Any, index: np.ndarray) -> Any:
+    """``value`` with rows ``index`` set to 0 when it is a float array over worlds (a reward term)."""
+    if isinstance(value, np.ndarray) and value.ndim >= 1 and value.dtype.kind == "f":
+        value = value.copy()
+        value[index] = 0.0
+    return value
