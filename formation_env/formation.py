@@ -129,13 +129,24 @@ def resolve_formation(cfg: ScenarioConfig, names: tuple[str, ...]) -> FormationS
     if code is None:
         code = SHAPE_CODES.get(cfg.formation.shape, 0)
     spec = FormationSpec(leader=leader, offset=offset, shape_code=np.full(n, code, dtype=np.int64))
-    nominal = formation_positions(spec.leader[None], spec.offset[None])[0]
+    check_slots(spec.leader, spec.offset, names)
+    return spec
+
+
+def check_slots(leader: np.ndarray, offset: np.ndarray, names: tuple[str, ...], what: str = "formation") -> None:
+    """Raise ConfigError if two robots' formation slots coincide (closer than 1 um).
+
+    Args:
+        leader: (N,) leader index per robot (-1 for the root). offset: (N, 2) offsets [m].
+        names: agent ids. what: how the message names the formation (``formation``, ``formation change``).
+    """
+    nominal = formation_positions(np.asarray(leader)[None], np.asarray(offset, dtype=np.float64)[None])[0]
     gaps = np.hypot(*(nominal[:, None, :] - nominal[None, :, :]).transpose(2, 0, 1))
     np.fill_diagonal(gaps, np.inf)
     i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
     if gaps[i, j] < 1e-6:
-        raise ConfigError(f"formation slots of {names[i]} and {names[j]} coincide at {nominal[i].tolist()}")
-    return spec
+        raise ConfigError(f"{what}: slots of {names[i]} and {names[j]} coincide at {nominal[i].tolist()} m "
+                          "(every robot needs its own slot; an offset of (0, 0) puts a follower on its leader)")
 
 
 def _check_tree(leader: np.ndarray, names: tuple[str, ...]) -> None:

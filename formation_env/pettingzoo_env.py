@@ -16,7 +16,7 @@ from formation_env.config import ScenarioConfig, load_scenario
 from formation_env.errors import ResetNeededError, UnknownAgentError
 from formation_env.observations import build_observations, build_packets, observation_layout
 from formation_env.types import FormationChange, SensorPacket
-from formation_env.validation import fill_actions, validate_seed
+from formation_env.validation import check_formation_change, fill_actions, validate_seed
 from formation_env.world import (
     WorldParams,
     WorldState,
@@ -226,8 +226,12 @@ class FormationParallelEnv(ParallelEnv):
         return self._observations()
 
     def set_formation(self, change: FormationChange) -> None:
-        """Change a follower's leader and reference now (Form Change); metrics follow."""
-        self._world = apply_formation_change(self.params, self.world, change)
+        """Change a follower's leader and reference now (Form Change); metrics follow.
+
+        Raises ConfigError for a change that the scenario file would refuse (coinciding slots, d <= 0)."""
+        world = apply_formation_change(self.params, self.world, change)
+        check_formation_change(change, world.leader[0], world.offset[0], self.possible_agents)
+        self._world = world
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self._index:

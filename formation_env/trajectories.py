@@ -255,7 +255,7 @@ def check_trajectory_spec(spec: Any, where: str = "leader.trajectory") -> dict[s
             from formation_env.planning import list_maps
 
             if not isinstance(value, str) or value not in list_maps():
-                raise ConfigError(f"{here} must be one of the built-in maps {list_maps()}, got {value!r}")
+                raise ConfigError(f"{here}: unknown planning map {value!r} (built-in maps: {list_maps()})")
     if kind == "lissajous":
         amp = params.get("amplitude", (3.0, 3.0))
         w, r, ph = (float(params.get(k, d)) for k, d in (("omega", 0.03), ("ratio", 2.0), ("phase", 0.0)))

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from formation_env.errors import InvalidActionError, UnknownAgentError
+from formation_env.errors import ConfigError, InvalidActionError, UnknownAgentError
+from formation_env.formation import check_slots
 from formation_env.kernels import checks
+from formation_env.types import FormationChange
 
 
 def validate_seed(seed: Any) -> int | None:
@@ -43,21 +46,21 @@ def as_real_array(value: Any, what: str) -> np.ndarray:
         bad = next((x for x in flat if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real)
                     and not (isinstance(x, np.ndarray) and x.dtype.kind in _REAL_KINDS)), None)
         if bad is not None:
-            raise InvalidActionError(f"{what} must hold real numbers, got {type(bad).__name__} {bad!r}")
+            raise InvalidActionError(f"{what} must be numeric (real numbers), got {type(bad).__name__} {bad!r}")
     if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise InvalidActionError(f"{what} must hold real numbers, got {type(value).__name__} {value!r}")
+        raise InvalidActionError(f"{what} must be numeric (real numbers), got {type(value).__name__} {value!r}")
     try:
         arr = np.asarray(value)
     except (TypeError, ValueError) as exc:
         raise InvalidActionError(f"{what} must be numeric, got {value!r}") from exc
     if arr.dtype.kind not in _REAL_KINDS:
-        raise InvalidActionError(f"{what} must hold real numbers, got an array of {_describe_kind(arr)} values")
+        raise InvalidActionError(f"{what} must be numeric (real numbers), got an array of {_describe_kind(arr)} values")
     return arr.astype(np.float64, copy=False)
 
 
 def validate_action(agent: str, action: Any) -> np.ndarray:
     """Check one normalised action: real numbers, shape (2,), finite. Returns float64 (2,)."""
-    arr = as_real_array(action, f"action for {agent} (v, omega)")
+    arr = as_real_array(action, f"action for {agent}")
     if arr.shape != (2,):
         raise InvalidActionError(f"action for {agent}: expected shape (2,), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -106,3 +109,21 @@ def fill_actions(actions: Mapping[str, Any], index: Mapping[str, int], live: Seq
     if not checks.all_finite(out):
         for agent, action in actions.items():
             validate_action(agent, action)
+
+
+def check_formation_change(change: FormationChange, leader: np.ndarray, offset: np.ndarray,
+                           names: Sequence[str]) -> None:
+    """Refuse a run-time formation change that the scenario file would refuse.
+
+    Args:
+        change: the request. leader, offset: (N,), (N, 2) the formation after the change [m].
+        names: agent ids.
+
+    Raises:
+        ConfigError: a distance that is not > 0, a non-finite bearing, or coinciding slots.
+    """
+    if change.distance is not None and not (math.isfinite(change.distance) and change.distance > 0):
+        raise ConfigError(f"formation change of {change.follower}: distance must be > 0 m, got {change.distance}")
+    if change.bearing is not None and not math.isfinite(change.bearing):
+        raise ConfigError(f"formation change of {change.follower}: bearing must be finite, got {change.bearing}")
+    check_slots(leader, offset, tuple(names), f"formation change of {change.follower}")

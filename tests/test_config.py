@@ -145,7 +145,7 @@ def test_infeasible_procedural_request_raises_fast():
 
     env = formation_env.parallel_env("random", n_followers=30,
                                      arena={"x_min": -1.0, "x_max": 1.0, "y_min": -1.0, "y_max": 1.0},
-                                     procedural={"max_tries": 50})
+                                     procedural={"max_tries": 50, "goal_distance": [0.5, 1.0]})
     t0 = time.perf_counter()
     with pytest.raises(ScenarioError, match=r"no feasible world found in procedural.max_tries=50"):
         env.reset(seed=0)
