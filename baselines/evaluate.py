@@ -41,6 +41,7 @@ if str(ROOT) not in sys.path:
 
 from formation_env.config import load_scenario  # noqa: E402
 from formation_env.errors import ConfigError  # noqa: E402
+from formation_env.files import atomic_path, atomic_write_text  # noqa: E402
 from formation_env.formation import agent_names  # noqa: E402
 from formation_env.wrappers import (  # noqa: E402
     episode_success,
@@ -166,8 +167,7 @@ def markdown_table(summary: Sequence[Mapping[str, Any]]) -> str:
 
 
 def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -224,8 +224,8 @@ def plot_curves(
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png)
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, format="png")
     plt.close(fig)
     return out_png
 
@@ -357,7 +357,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_csv(out / f"{args.name}_episodes.csv", rows)
     write_csv(out / f"{args.name}_table.csv", [{k: r[k] for k in TABLE_COLUMNS} for r in summary])
     table = markdown_table(summary)
-    (out / f"{args.name}_table.md").write_text(table)
+    atomic_write_text(out / f"{args.name}_table.md", table)
     print(table)
     if args.curves:
         curves = [tuple(c.split("=", 1)) if "=" in c else (Path(c).parent.name, c) for c in args.curves]

@@ -71,6 +71,7 @@ if str(Path(__file__).resolve().parent) not in sys.path:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from formation_env.errors import ConfigError  # noqa: E402
+from formation_env.files import atomic_path, atomic_write_text  # noqa: E402
 
 DEFAULTS: dict[str, Any] = {
     "name": "run",
@@ -266,7 +267,7 @@ def _eval_callback_class() -> type:
         """Every ``every_steps`` steps (and at the end): held-out MDE/MAX on the evaluation scenario.
 
         Logs ``eval/mde_mm``, ``eval/max_mm``, ``eval/collisions``, ``eval/success`` and
-        ``eval/return`` to TensorBoard, appends them to ``eval_curve.csv`` and keeps the model
+        ``eval/return`` to TensorBoard, rewrites ``eval_curve.csv`` (atomically) and keeps the model
         with the lowest MDE as ``best_model.zip``. Also stops training at the wall-clock budget.
         """
 
@@ -317,15 +318,14 @@ def _eval_callback_class() -> type:
             for k in ("mde_mm", "max_mm", "collisions", "success", "return"):
                 self.logger.record(f"eval/{k}", rec[k])
             self.logger.dump(self.num_timesteps)
-            path = self.out / "eval_curve.csv"
-            with path.open("a", newline="") as fh:
+            with atomic_path(self.out / "eval_curve.csv") as tmp, tmp.open("w", newline="") as fh:
                 w = csv.DictWriter(fh, fieldnames=list(rec))
-                if fh.tell() == 0:
-                    w.writeheader()
-                w.writerow(rec)
+                w.writeheader()
+                w.writerows(self.history)  # the whole curve so far, renamed into place atomically
             if rec["mde_mm"] < self.best:
                 self.best = rec["mde_mm"]
-                self.model.save(self.out / "best_model.zip")
+                with atomic_path(self.out / "best_model.zip") as tmp:
+                    self.model.save(tmp)
             return rec
 
         def _on_step(self) -> bool:
@@ -358,7 +358,7 @@ def train(
     curve = out / "eval_curve.csv"
     if curve.exists():
         curve.unlink()
-    (out / "config.yaml").write_text(yaml.safe_dump(json.loads(json.dumps(cfg)), sort_keys=False))
+    atomic_write_text(out / "config.yaml", yaml.safe_dump(json.loads(json.dumps(cfg)), sort_keys=False))
     env = build_train_env(cfg, seed)
     model = build_model(cfg, env, seed, str(out / "tb"))
     callbacks = []
@@ -379,10 +379,12 @@ def train(
         tb_log_name="run",
     )
     learn_s = time.perf_counter() - t0
-    model.save(out / "final_model.zip")
+    with atomic_path(out / "final_model.zip") as tmp:
+        model.save(tmp)
     final = evaluator.evaluate() if final_eval and cfg["eval"]["seeds"] else None
     if final is not None and not (out / "best_model.zip").exists():
-        model.save(out / "best_model.zip")
+        with atomic_path(out / "best_model.zip") as tmp:
+            model.save(tmp)
     summary = {
         "name": cfg["name"],
         "seed": seed,
@@ -397,7 +399,7 @@ def train(
         "final_eval": final,
         "best_mde_mm": evaluator.best if evaluator.history else None,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     env.close()
     return summary
 

@@ -67,10 +67,10 @@ def parallel_env(
 
 
 def raw_env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:
-    """The AEC version without wrappers (PettingZoo's parallel_to_aec conversion)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    """The AEC version without wrappers (PettingZoo's parallel_to_aec conversion, with checked steps)."""
+    from formation_env.aec import FormationAECEnv
 
-    return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides))
+    return FormationAECEnv(parallel_env(scenario, render_mode=render_mode, **overrides))
 
 
 def env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:

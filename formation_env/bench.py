@@ -46,13 +46,14 @@ from typing import Any
 import numpy as np
 
 from formation_env.errors import ConfigError, DependencyNotInstalled
-from formation_env.files import TMP_MARK, atomic_path, atomic_write_text  # noqa: F401 (re-exported)
+from formation_env.files import TMP_MARK, atomic_path, atomic_write_text, remove_stale_temps  # noqa: F401
 from formation_env.progress import Progress
+from formation_env.scenario_checks import MAX_BENCH_CELLS, MAX_SEED
 
 __all__ = [
     "BenchResult", "Cell", "PolicySpec", "RECORD_VERSION", "RESULT_COLUMNS", "atomic_path", "atomic_write_text",
-    "cell_key", "check_output_dir", "format_summary", "load_bench", "make_cells", "parse_overrides", "parse_seeds",
-    "resolve_policy", "resolve_scenario", "run_bench", "run_cell", "run_policy_episode", "run_single",
+    "cell_key", "check_output_dir", "figure_stems", "format_summary", "load_bench", "make_cells", "parse_overrides",
+    "parse_seeds", "resolve_policy", "resolve_scenario", "run_bench", "run_cell", "run_policy_episode", "run_single",
     "summarise", "write_bench_figures", "write_table",
 ]
 
@@ -73,11 +74,7 @@ _QUANTILES = np.linspace(0.0, 100.0, 101)
 # atomic files
 # ----------------------------------------------------------------------------------------------
 def _remove_stale_temps(folder: Path) -> None:
-    if folder.is_dir():
-        for p in folder.iterdir():
-            if p.name.startswith(".") and TMP_MARK in p.name:
-                with contextlib.suppress(OSError):
-                    p.unlink()
+    remove_stale_temps(folder)  # only files whose writing process is gone
 
 
 def check_output_dir(path: str | Path) -> Path:
@@ -86,6 +83,8 @@ def check_output_dir(path: str | Path) -> Path:
     Raises:
         ConfigError: naming the folder and the OS error (not a directory, permission denied...).
     """
+    if str(path).strip() == "":
+        raise ConfigError("output directory must not be empty (give a folder, e.g. --out outputs/bench)")
     path = Path(path)
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -194,14 +193,23 @@ def parse_seeds(text: str | int | Sequence[int], offset: int = 0) -> list[int]:
     Raises:
         ConfigError: empty, negative, non-integer, reversed range or duplicate seeds.
     """
-    if isinstance(offset, bool) or not isinstance(offset, int) or offset < 0:
+    if isinstance(offset, bool) or not isinstance(offset, (int, np.integer)) or offset < 0:
         raise ConfigError(f"seed offset must be an integer >= 0, got {offset!r}")
+    offset = int(offset)
+
+    def span(first: int, count: int, what: str) -> list[int]:
+        if count > MAX_BENCH_CELLS:
+            raise ConfigError(f"--seeds {what} gives {count} seeds; at most {MAX_BENCH_CELLS} per bench are supported")
+        if first + count - 1 > MAX_SEED:
+            raise ConfigError(f"--seeds {what} reaches seed {first + count - 1}; seeds must be <= {MAX_SEED}")
+        return list(range(first, first + count))
+
     if isinstance(text, (list, tuple)):
         seeds = list(text)
-    elif isinstance(text, int) and not isinstance(text, bool):
+    elif isinstance(text, (int, np.integer)) and not isinstance(text, (bool, np.bool_)):
         if text < 1:
             raise ConfigError(f"--seeds must be a count >= 1, a range A-B or a list A,B,C; got {text}")
-        return list(range(offset, offset + text))
+        return span(offset, int(text), str(int(text)))
     else:
         s = str(text).strip()
         try:
@@ -209,14 +217,16 @@ def parse_seeds(text: str | int | Sequence[int], offset: int = 0) -> list[int]:
                 n = int(s)
                 if n < 1:
                     raise ConfigError(f"--seeds must be a count >= 1, a range A-B or a list A,B,C; got {s!r}")
-                return list(range(offset, offset + n))
+                return span(offset, n, repr(s))
             m = re.fullmatch(r"(\d+)\s*[-:]\s*(\d+)", s)
             if m:
                 lo, hi = int(m.group(1)), int(m.group(2))
                 if hi < lo:
                     raise ConfigError(f"--seeds range {s!r} is empty (end < start)")
-                seeds = list(range(lo, hi + 1))
+                seeds = span(lo, hi - lo + 1, repr(s))
             elif "," in s:
+                if s.count(",") >= MAX_BENCH_CELLS:
+                    raise ConfigError(f"--seeds lists more than {MAX_BENCH_CELLS} seeds")
                 seeds = [int(p) for p in s.split(",") if p.strip() != ""]
             else:
                 raise ValueError(s)
@@ -226,9 +236,12 @@ def parse_seeds(text: str | int | Sequence[int], offset: int = 0) -> list[int]:
             raise ConfigError(
                 f"--seeds must be a count N >= 1, a range A-B or a list A,B,C of integers >= 0; got {s!r}"
             ) from None
-    bad = [v for v in seeds if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0]
+    if len(seeds) > MAX_BENCH_CELLS:
+        raise ConfigError(f"{len(seeds)} seeds given; at most {MAX_BENCH_CELLS} per bench are supported")
+    bad = [v for v in seeds if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0
+           or v > MAX_SEED]
     if bad or not seeds:
-        raise ConfigError(f"seeds must be integers >= 0, got {seeds!r}")
+        raise ConfigError(f"seeds must be integers in [0, {MAX_SEED}], got {bad[:5] if bad else seeds!r}")
     if len(set(seeds)) != len(seeds):
         raise ConfigError(f"seeds must be distinct, got {seeds!r}")
     return [int(v) for v in seeds]
@@ -251,6 +264,8 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
             value = yaml.safe_load(raw)
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {key}: cannot parse value {raw!r}: {exc.__class__.__name__}") from None
+        except RecursionError:
+            raise ConfigError(f"--set {key}: the value nests too deeply") from None
         if isinstance(value, str):
             with contextlib.suppress(ValueError):
                 value = float(value) if re.fullmatch(r"[-+]?\d*\.?\d+[eE][-+]?\d+", value) else value
@@ -513,6 +528,17 @@ def _slug(text: str, limit: int = 40) -> str:
     return (s or "x")[:limit]
 
 
+def figure_stems(labels: Sequence[str]) -> dict[str, str]:
+    """A distinct file-name stem per scenario label: its slug, plus 6 hex digits of SHA-1 of the label
+    where two labels share a slug (``a/x.yaml`` and ``b/x.yaml`` must not overwrite each other's figures)."""
+    slugs = {label: _slug(label) for label in labels}
+    counts: dict[str, int] = {}
+    for v in slugs.values():
+        counts[v] = counts.get(v, 0) + 1
+    return {label: v if counts[v] == 1 else f"{v}-{hashlib.sha1(label.encode()).hexdigest()[:6]}"
+            for label, v in slugs.items()}
+
+
 def cell_key(scenario_label: str, policy_label: str, seed: int, identity: Mapping[str, Any]) -> str:
     """File stem of a cell: readable names, the seed and 10 hex digits of SHA-1 of ``identity``."""
     blob = json.dumps(identity, sort_keys=True, default=str).encode()
@@ -538,6 +564,9 @@ def make_cells(scenarios: Sequence[str], policies: Sequence[str], seeds: Sequenc
         if len(set(items)) != len(items):
             raise ConfigError(f"--{what} lists an entry twice: {list(items)}")
     seeds = parse_seeds(list(seeds))
+    if len(scenarios) * len(policies) * len(seeds) > MAX_BENCH_CELLS:
+        raise ConfigError(f"the grid has {len(scenarios)} x {len(policies)} x {len(seeds)} cells; at most "
+                          f"{MAX_BENCH_CELLS} per bench are supported")
     check_leader_policy(leader_policy)
     specs = [resolve_policy(p) for p in policies]
     cells = []
@@ -630,6 +659,8 @@ def _read_cell(path: Path, key: str) -> dict[str, Any] | None:
 # the grid runner
 # ----------------------------------------------------------------------------------------------
 BACKENDS = ("process", "serial", "ray")
+MAX_WORKERS = 256
+"""Most worker processes (or Ray CPUs) of one bench."""
 
 
 @dataclass
@@ -764,8 +795,8 @@ def run_bench(out: str | Path, scenarios: Sequence[str], policies: Sequence[str]
     """
     if backend not in BACKENDS:
         raise ConfigError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ConfigError(f"workers must be an integer in [1, {MAX_WORKERS}], got {workers!r}")
     require_table_format(table_format)
     if backend == "ray":
         _require_ray()
@@ -843,6 +874,8 @@ def load_bench(out: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         raise ConfigError(f"{str(out)!r} is not a bench folder (cannot read bench.json: {exc})") from None
     recs = []
     for key in manifest.get("cells", []):
+        if not isinstance(key, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", key) or key.startswith("."):
+            raise ConfigError(f"{str(out / 'bench.json')!r} lists a cell key {key!r} that is not a plain file stem")
         rec = _read_cell(out / "cells" / f"{key}.json", key)
         if rec is not None:
             recs.append(rec)
@@ -971,6 +1004,7 @@ def write_bench_figures(records: Sequence[Mapping[str, Any]], folder: str | Path
     if not records:
         return files
     scenarios = list(dict.fromkeys(r["scenario"] for r in records))
+    stems = figure_stems(scenarios)
     policies = list(dict.fromkeys(r["policy"] for r in records))
     groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
     for r in records:
@@ -1003,7 +1037,7 @@ def write_bench_figures(records: Sequence[Mapping[str, Any]], folder: str | Path
                 _heat(ax, mat, labels, labels, f"{name} [mm] · {_slug(p, 24)}", "{:.0f}" if n > 6 else "{:.1f}")
         fig.suptitle(f"{s}: per-pair errors, mean over {len(groups[(s, pols[0])])} seed(s)", fontsize=10)
         fig.tight_layout()
-        files[f"matrix_{_slug(s)}"] = _save(fig, folder / f"matrix_{_slug(s)}.png")
+        files[f"matrix_{stems[s]}"] = _save(fig, folder / f"matrix_{stems[s]}.png")
 
         fig = _figure(2.5 + 2.0 * len(pols), 3.6)
         ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
@@ -1024,7 +1058,7 @@ def write_bench_figures(records: Sequence[Mapping[str, Any]], folder: str | Path
             ax.grid(True, axis="y", alpha=0.3)
         fig.suptitle(s, fontsize=10)
         fig.tight_layout()
-        files[f"boxplot_{_slug(s)}"] = _save(fig, folder / f"boxplot_{_slug(s)}.png")
+        files[f"boxplot_{stems[s]}"] = _save(fig, folder / f"boxplot_{stems[s]}.png")
     return files
 
 

@@ -135,7 +135,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     """One recorded episode: metrics.json, trajectories.png, episode.gif/mp4, log.csv/parquet, run.json."""
     from formation_env.bench import _slug, run_single
 
-    out = args.out or os.path.join("outputs", "run", f"{_slug(args.scenario)}__{_slug(args.policy)}__seed{args.seed}")
+    out = args.out if args.out is not None else os.path.join(
+        "outputs", "run", f"{_slug(args.scenario)}__{_slug(args.policy)}__seed{args.seed}")
+    if not str(out).strip():  # an empty --out is refused, never replaced by the default
+        raise ConfigError("--out must not be empty (give a folder, e.g. --out outputs/run1)")
     res = run_single(args.scenario, args.policy, out, seed=args.seed, overrides=_overrides(args),
                      leader_policy=args.leader_policy, video=args.video, fps=args.fps, frame_every=args.frame_every,
                      table_format=args.format)
@@ -281,7 +284,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if resolve_policy(name).is_model:
             raise ConfigError(f"--scripted takes registered policy names, got the path {name!r}")
     cfg = ev.load_config(str(config))
-    out = check_output_dir(args.out or (run if run.is_dir() else run.parent) / "eval")
+    out = check_output_dir(args.out if args.out is not None else (run if run.is_dir() else run.parent) / "eval")
     extra = {"max_cycles": args.max_cycles} if args.max_cycles else {}
     label = f"{cfg['algo'].upper()} {model.stem}"
     rows = ev.evaluate(cfg, [(label, str(model))], scripted, seeds, extra, args.leader_policy, log=not args.quiet)

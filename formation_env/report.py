@@ -161,10 +161,30 @@ def _matrix_table(doc: _Doc, agents: Sequence[str], mat: Sequence[Sequence[float
     doc.table([""] + labels, rows, [False] + [True] * len(labels))
 
 
+def _inside(folder: Path, name: Any, key: str) -> Path:
+    """``folder / name`` if it names a file inside ``folder`` (after resolving links and ``..``).
+
+    Raises:
+        ConfigError: ``run.json`` names a path outside the run folder (or not a string): a report must
+            never read, and so leak, files that the folder's owner did not put there.
+    """
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"run.json files.{key} must be a file name inside the run folder, got {name!r}")
+    root = folder.resolve()
+    path = (folder / name).resolve()
+    if not path.is_relative_to(root):
+        raise ConfigError(f"run.json files.{key} = {name!r} points outside the run folder {str(root)!r}; "
+                          "a report reads only files inside the folder")
+    return path
+
+
 def _run_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
     files = manifest.get("files", {})
+    if not isinstance(files, Mapping):
+        raise ConfigError(f"run.json 'files' must be a mapping of names to files, got {type(files).__name__}")
+    names, files = dict(files), {k: _inside(folder, v, k) for k, v in files.items()}
     try:
-        m = json.loads((folder / files.get("metrics", "metrics.json")).read_text(encoding="utf-8"))
+        m = json.loads(files.get("metrics", folder / "metrics.json").read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise ConfigError(f"run folder {str(folder)!r}: cannot read metrics.json ({exc})") from None
     title = f"formation_env run: {m.get('scenario')} · {manifest.get('policy')} · seed {manifest.get('seed')}"
@@ -206,13 +226,13 @@ def _run_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
         doc.para("No events (formation changes) in this episode.")
     doc.heading("Figures")
     if "trajectories" in files:
-        doc.media(folder / files["trajectories"], "Trajectories: true (solid) and estimated (dashed); circles mark "
+        doc.media(files["trajectories"], "Trajectories: true (solid) and estimated (dashed); circles mark "
                                                   "starts, squares ends.")
     if "video" in files:
-        doc.media(folder / files["video"], "Episode animation.")
+        doc.media(files["video"], "Episode animation.")
     if "log" in files:
         doc.heading("Per-step log")
-        doc.link(folder / files["log"], f"{files['log']}: one row per step and agent (poses, estimates, commands, "
+        doc.link(files["log"], f"{names['log']}: one row per step and agent (poses, estimates, commands, "
                                         "sonar ranges, policy status and mode)")
     return title
 
@@ -221,7 +241,7 @@ def _run_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
 # bench report
 # ----------------------------------------------------------------------------------------------
 def _bench_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
-    from formation_env.bench import RESULT_COLUMNS, _slug, load_bench, summarise, write_bench_figures
+    from formation_env.bench import RESULT_COLUMNS, figure_stems, load_bench, summarise, write_bench_figures
 
     manifest, records = load_bench(folder)
     title = "formation_env benchmark"
@@ -252,7 +272,8 @@ def _bench_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
                "wall [s]"], rows, [False, False, True, True, True, True, True, True, True])
     figs = folder / "figures"
     scenarios = list(dict.fromkeys(r["scenario"] for r in records))
-    expected = [figs / "summary_heatmap.png"] + [figs / f"{k}_{_slug(s)}.png" for s in scenarios
+    stems = figure_stems(scenarios)
+    expected = [figs / "summary_heatmap.png"] + [figs / f"{k}_{stems[s]}.png" for s in scenarios
                                                  for k in ("matrix", "boxplot")]
     if not all(p.is_file() for p in expected):
         write_bench_figures(records, figs)
@@ -260,9 +281,9 @@ def _bench_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
     doc.media(figs / "summary_heatmap.png", "Mean MDE and MAX [mm] per scenario and policy.")
     for s in scenarios:
         doc.heading(s, 3)
-        doc.media(figs / f"matrix_{_slug(s)}.png", f"{s}: per-pair MDE_ij and MAX_ij [mm], mean over seeds "
+        doc.media(figs / f"matrix_{stems[s]}.png", f"{s}: per-pair MDE_ij and MAX_ij [mm], mean over seeds "
                                                    "(rows and columns: robots, L = leader).")
-        doc.media(figs / f"boxplot_{_slug(s)}.png", f"{s}: distribution of Δl_ij over time and pairs (pooled "
+        doc.media(figs / f"boxplot_{stems[s]}.png", f"{s}: distribution of Δl_ij over time and pairs (pooled "
                                                     "over seeds) and of the per-episode MDE.")
     cols = [c for c in RESULT_COLUMNS if c != "key"]
 
@@ -272,7 +293,7 @@ def _bench_report(doc: _Doc, folder: Path, manifest: Mapping[str, Any]) -> str:
 
     doc.heading("Cells")
     doc.details(f"{len(records)} finished cells (one episode each)", cells)
-    for name in (f"results.{manifest.get('table_format', 'csv')}", "summary.csv", "summary.md"):
+    for name in ("results.csv", "results.parquet", "summary.csv", "summary.md"):
         if (folder / name).is_file():
             doc.link(folder / name, name)
     return title

@@ -12,17 +12,18 @@ import numpy as np
 from formation_env.errors import ConfigError, InvalidActionError, UnknownAgentError
 from formation_env.formation import check_slots
 from formation_env.kernels import checks
+from formation_env.scenario_checks import MAX_SEED
 from formation_env.types import FormationChange
 
 
 def validate_seed(seed: Any) -> int | None:
-    """Accept ``None`` or a non-negative integer (NumPy integers too); raise otherwise."""
+    """Accept ``None`` or an integer in [0, 2**63 - 1] (NumPy integers too); raise otherwise."""
     if seed is None:
         return None
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
         raise TypeError(f"seed must be a non-negative int or None, got {type(seed).__name__} {seed!r}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be a non-negative int or None, got {int(seed)}")
+    if not 0 <= int(seed) <= MAX_SEED:
+        raise ValueError(f"seed must be a non-negative int <= {MAX_SEED} or None, got {int(seed)}")
     return int(seed)
 
 
