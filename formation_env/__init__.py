@@ -74,10 +74,10 @@ def raw_env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | No
 
 
 def env(scenario: Any = "fujimori2018_large_obstacle", render_mode: str | None = None, **overrides: Any) -> Any:
-    """The AEC version with PettingZoo's order-enforcing wrapper."""
-    from pettingzoo.utils import wrappers
+    """The AEC version with PettingZoo's order-enforcing wrapper (raising after the end)."""
+    from formation_env.aec import FormationOrderEnforcingWrapper
 
-    return wrappers.OrderEnforcingWrapper(raw_env(scenario, render_mode=render_mode, **overrides))
+    return FormationOrderEnforcingWrapper(raw_env(scenario, render_mode=render_mode, **overrides))
 
 
 def run_episode(*args: Any, **kwargs: Any) -> Any:

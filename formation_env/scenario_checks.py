@@ -30,7 +30,7 @@ MAX_POLYGON_VERTICES = 64
 """Most vertices of one polygon obstacle."""
 MAX_PROCEDURAL_OBSTACLES = 256
 """Most circle obstacles a procedural world may sample."""
-MAX_PROCEDURAL_TRIES = 10_000
+MAX_PROCEDURAL_TRIES = 1_000
 """Largest ``procedural.max_tries`` (rejection-sampling budget per reset)."""
 MAX_ARENA_COORD = 1.0e5
 """Largest absolute arena bound, obstacle coordinate or obstacle size [m] (100 km)."""
@@ -73,6 +73,11 @@ def _length(data: Any, *keys: str) -> tuple[Any, int | None]:
 def check_sizes(data: Mapping[str, Any]) -> None:
     """Refuse lists past the documented limits before the mapping is converted (so nothing huge is built)."""
     followers, n = _length(data, "robots", "followers")
+    if isinstance(followers, Mapping):
+        raise ConfigError(
+            f"scenario.robots.followers must be a list of robot mappings, got a mapping {dict(followers)!r}; for N "
+            "identical followers of a wedge, column or line_abreast shape use the n_followers=N override"
+        )
     if n is not None and n + 1 > MAX_ROBOTS:
         raise ConfigError(
             f"scenario.robots.followers lists {n} followers ({n + 1} robots); at most {MAX_ROBOTS} robots are supported"

@@ -52,6 +52,7 @@ from formation_env.kinematics import wrap_angle
 from formation_env.observations import build_observations, build_packets
 from formation_env.policies import Policy
 from formation_env.types import FormationChange
+from formation_env.validation import as_real_array
 from formation_env.world import WorldParams, WorldState, apply_formation_change, reference_states
 
 ScenarioLike = str | Path | Mapping[str, Any] | ScenarioConfig
@@ -510,7 +511,7 @@ def _vec_env_class() -> type:
                 raise ResetNeededError("reset() the FormationVecEnv before stepping it")
             state = self.benv.state
             full = np.zeros((self.num_worlds, self.params.n_robots, 2))
-            full[:, self.learn_index] = np.asarray(self._actions, dtype=np.float64).reshape(
+            full[:, self.learn_index] = as_real_array(self._actions, "actions").reshape(
                 self.num_worlds, self.n_learning, 2
             )
             if self.scripted.agents:
