@@ -181,6 +181,27 @@ def _check_procedural(cfg: ScenarioConfig) -> None:
                           f"diagonal {diagonal:g} m (no goal could be placed)")
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_odometry(cfg: ScenarioConfig) -> None:
+    """Types of the ``odometry`` mapping's values (ranges and unknown keys are the odometry model's checks)."""
+    from formation_env import odometry
+
+    kinds = {f.name: f.default for f in dataclasses.fields(odometry.OdometryParams) if f.init}
+    for key, value in cfg.odometry.items():
+        where = f"scenario.odometry.{key}"
+        default = kinds.get(key)
+        if key == "pose_source" or default is None or isinstance(default, bool):
+            continue  # checked with the robots' pose sources / unknown key / bool rule downstream
+        if isinstance(default, tuple):
+            if not isinstance(value, (list, tuple)) or not all(_is_number(v) and math.isfinite(v) for v in value):
+                raise ConfigError(f"{where} must be a list of {len(default)} finite numbers, got {value!r}")
+        elif not (_is_number(value) and math.isfinite(value)):
+            raise ConfigError(f"{where} must be a finite number, got {type(value).__name__} {value!r}")
+
+
 def _check_noise_scale(cfg: ScenarioConfig) -> None:
     """``noise_scale`` in [0, MAX_NOISE_SCALE], and no scaled odometry magnitude beyond its own bound."""
     from formation_env import odometry
@@ -239,6 +260,7 @@ def check_scenario(cfg: ScenarioConfig) -> None:
         value = getattr(cfg.reward, f.name)
         if isinstance(value, float) and value > MAX_WEIGHT:
             raise ConfigError(f"scenario.reward.{f.name} must be <= {MAX_WEIGHT:g}, got {value:g}")
+    _check_odometry(cfg)
     _check_noise_scale(cfg)
     _check_geometry(cfg)
     _check_procedural(cfg)

@@ -315,3 +315,10 @@ def test_packaged_scenarios_pass_every_new_check():
     for name in list_scenarios():
         load_scenario(name)
     assert load_scenario(PATH4).task.trajectory["type"] == "planned"
+
+
+def test_odometry_values_of_the_wrong_shape_name_the_field():
+    with pytest.raises(ConfigError, match=r"scenario\.odometry\.slip_std must be a finite number, got list \[''\]"):
+        BatchedFormationEnv(FUJI, odometry={"slip_std": [""]})
+    with pytest.raises(ConfigError, match=r"scenario\.odometry\.ekf_wheel_var must be a list of 2 finite numbers"):
+        BatchedFormationEnv(FUJI, odometry={"ekf_wheel_var": [{}, 1.0]})

@@ -155,7 +155,7 @@ def test_aec_env_agent_iter_loop_runs_to_the_end():
     env = formation_env.env(FUJI, max_cycles=3)
     env.reset(seed=0)
     steps = 0
-    for agent in env.agent_iter():
+    for _agent in env.agent_iter():
         _, _, term, trunc, _ = env.last()
         env.step(None if term or trunc else np.zeros(2))
         steps += 1
