@@ -43,7 +43,7 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return path
 
 
-_TMP_PID = re.compile(re.escape(TMP_MARK) + r"(\d+)-[0-9a-f]{8}")
+_TMP_PID = re.compile(re.escape(TMP_MARK) + r"(\d+)-[0-9a-f]+")
 
 
 def temp_owner(path: str | Path) -> int | None:

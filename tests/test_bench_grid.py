@@ -203,7 +203,9 @@ def test_bench_cli_runs_the_grid_and_resume_skips_finished_cells(tmp_path):
     names = sorted(first)
     (out / "cells" / names[0]).unlink()
     (out / "cells" / names[1]).write_text(first[names[1]][:40])
-    (out / "cells" / ".stale.tmp-1-abcdef.json").write_text("{")
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])  # a writer that has exited: its temp is stale
+    gone.wait()
+    (out / "cells" / f".stale.tmp-{gone.pid}-abcdef.json").write_text("{")
     r4 = cli(*args)
     assert "8 cells: 2 ran, 6 skipped" in r4.stdout, r4.stdout
     now = _cells(out)
