@@ -2,38 +2,88 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from formation_env.errors import InvalidActionError, UnknownAgentError
+from formation_env.errors import ConfigError, InvalidActionError, UnknownAgentError
+from formation_env.formation import check_slots
 from formation_env.kernels import checks
+from formation_env.scenario_checks import MAX_SEED
+from formation_env.types import FormationChange
 
 
 def validate_seed(seed: Any) -> int | None:
-    """Accept ``None`` or a non-negative integer (NumPy integers too); raise otherwise."""
+    """Accept ``None`` or an integer in [0, 2**63 - 1] (NumPy integers too); raise otherwise."""
     if seed is None:
         return None
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
         raise TypeError(f"seed must be a non-negative int or None, got {type(seed).__name__} {seed!r}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be a non-negative int or None, got {int(seed)}")
+    if not 0 <= int(seed) <= MAX_SEED:
+        raise ValueError(f"seed must be a non-negative int <= {MAX_SEED} or None, got {int(seed)}")
     return int(seed)
 
 
-def validate_action(agent: str, action: Any) -> np.ndarray:
-    """Check one normalised action: numeric, shape (2,), finite. Returns float64 (2,)."""
+_REAL_KINDS = "iuf"  # NumPy dtype kinds of real numbers (bool "b", complex "c" and text are refused)
+
+
+def _describe_kind(arr: np.ndarray) -> str:
+    return {"b": "bool", "c": "complex", "U": "text", "S": "bytes", "O": "object"}.get(arr.dtype.kind, str(arr.dtype))
+
+
+def as_real_array(value: Any, what: str) -> np.ndarray:
+    """``value`` as a float64 array if it holds only real numbers; raise InvalidActionError otherwise.
+
+    Bools, complex numbers, strings and other objects are refused, never coerced (``True`` is not
+    a speed and ``1+1j`` would silently lose its imaginary part).
+    """
+    if isinstance(value, (list, tuple)):
+        flat = list(value)
+        while flat and any(isinstance(x, (list, tuple)) for x in flat):
+            flat = [y for x in flat for y in (x if isinstance(x, (list, tuple)) else [x])]
+        bad = next((x for x in flat if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real)
+                    and not (isinstance(x, np.ndarray) and x.dtype.kind in _REAL_KINDS)), None)
+        if bad is not None:
+            raise InvalidActionError(f"{what} must be numeric (real numbers), got {type(bad).__name__} {bad!r}")
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise InvalidActionError(f"{what} must be numeric (real numbers), got {type(value).__name__} {value!r}")
     try:
-        arr = np.asarray(action, dtype=np.float64)
+        arr = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise InvalidActionError(f"action for {agent} must be numeric (v, omega), got {action!r}") from exc
+        raise InvalidActionError(f"{what} must be numeric, got {value!r}") from exc
+    if arr.dtype.kind not in _REAL_KINDS:
+        raise InvalidActionError(f"{what} must be numeric (real numbers), got an array of {_describe_kind(arr)} values")
+    return arr.astype(np.float64, copy=False)
+
+
+def validate_action(agent: str, action: Any) -> np.ndarray:
+    """Check one normalised action: real numbers, shape (2,), finite. Returns float64 (2,)."""
+    arr = as_real_array(action, f"action for {agent}")
     if arr.shape != (2,):
         raise InvalidActionError(f"action for {agent}: expected shape (2,), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         kind = "NaN" if np.isnan(arr).any() else "inf"
         raise InvalidActionError(f"action for {agent} contains {kind}: {arr}")
+    return arr
+
+
+def validate_action_array(actions: Any, expected: tuple[int, ...], agents: Sequence[str]) -> np.ndarray:
+    """Check a batched action array: real numbers, shape ``expected`` (B, N, 2), finite. Returns float64.
+
+    Raises:
+        InvalidActionError: naming the dtype, the shape, or the world and agent of the first NaN/inf.
+    """
+    arr = as_real_array(actions, "actions")
+    if arr.shape != expected:
+        raise InvalidActionError(f"actions: expected shape {expected}, got {arr.shape}")
+    if not checks.all_finite(arr.reshape(-1, 2)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidActionError(
+            f"actions contain NaN/inf at world {bad[0]}, agent {agents[bad[1]]}: {arr[bad[0], bad[1]]}"
+        )
     return arr
 
 
@@ -60,3 +110,21 @@ def fill_actions(actions: Mapping[str, Any], index: Mapping[str, int], live: Seq
     if not checks.all_finite(out):
         for agent, action in actions.items():
             validate_action(agent, action)
+
+
+def check_formation_change(change: FormationChange, leader: np.ndarray, offset: np.ndarray,
+                           names: Sequence[str]) -> None:
+    """Refuse a run-time formation change that the scenario file would refuse.
+
+    Args:
+        change: the request. leader, offset: (N,), (N, 2) the formation after the change [m].
+        names: agent ids.
+
+    Raises:
+        ConfigError: a distance that is not > 0, a non-finite bearing, or coinciding slots.
+    """
+    if change.distance is not None and not (math.isfinite(change.distance) and change.distance > 0):
+        raise ConfigError(f"formation change of {change.follower}: distance must be > 0 m, got {change.distance}")
+    if change.bearing is not None and not math.isfinite(change.bearing):
+        raise ConfigError(f"formation change of {change.follower}: bearing must be finite, got {change.bearing}")
+    check_slots(leader, offset, tuple(names), f"formation change of {change.follower}")

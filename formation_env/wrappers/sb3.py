@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from formation_env.episode import scripted_policy_names
 from formation_env.errors import ConfigError, ResetNeededError
+from formation_env.validation import as_real_array
 from formation_env.world import apply_formation_change
 from formation_env.wrappers.common import ScenarioLike, episode_success, resolve_learning_agents
 from formation_env.wrappers.rules import ScriptedAgents
@@ -115,7 +116,7 @@ def _vec_env_class() -> type:
                 raise ResetNeededError("reset() the FormationVecEnv before stepping it")
             state = self.benv.state
             full = np.zeros((self.num_worlds, self.params.n_robots, 2))
-            full[:, self.learn_index] = np.asarray(self._actions, dtype=np.float64).reshape(
+            full[:, self.learn_index] = as_real_array(self._actions, "actions").reshape(
                 self.num_worlds, self.n_learning, 2
             )
             if self.scripted.agents:
