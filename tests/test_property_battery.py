@@ -7,7 +7,9 @@ names the field) is raised within a few seconds. Never another exception type, a
 silently changed value.
 
 The profile is fixed (``derandomize=True``, no example database, bounded ``max_examples``), so the
-battery runs the same examples on every machine in about a minute.
+battery runs the same examples on every machine in well under a minute. The time bound is the
+explicit ``TIME_LIMIT_S`` per example (Hypothesis' own deadline is off: it would also charge the
+first-run kernel compile and the load of a shared CI machine to single examples).
 """
 
 from __future__ import annotations
@@ -37,6 +39,17 @@ settings.register_profile(
 BATTERY = settings.get_profile("formation_env_battery")
 TIME_LIMIT_S = 10.0  # "within a few seconds", with headroom for a loaded 2-core CI machine
 FUJI, LISS, RANDOM = "fujimori2018_large_obstacle", "recker2020_lissajous6", "random"
+
+@pytest.fixture(scope="module", autouse=True)
+def _compiled_kernels():
+    """Build and step each scenario once so that a first-run Numba compile (tens of seconds without a
+    kernel cache) is not charged to the first example's time bound."""
+    for name in (FUJI, LISS, RANDOM):
+        env = BatchedFormationEnv(name, num_worlds=2, max_cycles=5)
+        env.reset(seed=0)
+        env.step(np.zeros((2, env.n_robots, 2)))
+    formation_env.parallel_env(FUJI).reset(seed=0)
+
 
 # ------------------------------------------------------------------------------------------------
 # value strategies
