@@ -108,7 +108,8 @@ class RobotsConfig:
 class FormationConfig:
     """Formation shape. Named shapes set each follower's leader and reference:
 
-    ``fujimori_triangle`` (code 73: F1 d=0.6 m gamma=+15 deg, F2 d=0.6 m gamma=-30 deg),
+    ``fujimori_triangle`` (code 73: F1 d=0.6 m gamma=+15 deg, F2 d=0.6 m gamma=-30 deg; 1 to 4
+    followers: F3 / F4 take F1's / F2's reference behind F1 / F2, a Fujimori-style wedge),
     ``fujimori_line`` (71: F1 follows F2, F2 follows L, d=0.6 m, gamma=0),
     ``recker6`` (leader + 5 MiR200, paper-era offsets), ``recker4`` (2 m square),
     ``wedge``, ``column``, ``line_abreast`` (any count, ``spacing`` [m]), ``custom`` (per follower).

@@ -21,6 +21,11 @@ from formation_env.errors import ConfigError
 
 SHAPE_CODES = {"fujimori_triangle": 73, "fujimori_line": 71}
 
+# Fujimori Triangle (code 73) and its wedge extension: (leader index, d_ref [m], gamma_ref [deg]) per
+# follower. F1, F2 are [S0]'s Triangle; F3 / F4 (ours) repeat F1's / F2's reference behind F1 / F2,
+# so every added robot sits in the same relative slot as the robot in front of it.
+FUJIMORI_WEDGE: tuple[tuple[int, float, float], ...] = ((0, 0.6, 15.0), (0, 0.6, -30.0), (1, 0.6, 15.0), (2, 0.6, -30.0))
+
 _RECKER6 = [(1.0, -1.5), (1.0, 1.5), (-2.5, 1.5), (-2.5, -1.5), (-1.5, 0.0)]
 _RECKER4 = [(0.0, -2.0), (-2.0, 0.0), (-2.0, -2.0)]
 
@@ -61,8 +66,13 @@ class FormationSpec:
 def _shape_slots(shape: str, n_followers: int, spacing: float) -> tuple[list[int], list[tuple[float, float]]]:
     """(leader index, offset) of each follower for a named shape."""
     if shape == "fujimori_triangle":
-        _need(shape, n_followers, 2)
-        return [0, 0], [tuple(offset_from_polar(0.6, np.deg2rad(a))) for a in (15.0, -30.0)]
+        if not 1 <= n_followers <= len(FUJIMORI_WEDGE):
+            raise ConfigError(
+                f"scenario.formation.shape 'fujimori_triangle' needs 1 to {len(FUJIMORI_WEDGE)} followers, "
+                f"got {n_followers}"
+            )
+        refs = FUJIMORI_WEDGE[:n_followers]
+        return [r[0] for r in refs], [tuple(offset_from_polar(r[1], np.deg2rad(r[2]))) for r in refs]
     if shape == "fujimori_line":
         _need(shape, n_followers, 2)
         return [2, 0], [(-0.6, 0.0), (-0.6, 0.0)]
@@ -173,3 +183,13 @@ def nominal_distances(leader: np.ndarray, offset: np.ndarray) -> np.ndarray:
     pos = formation_positions(leader, offset)
     diff = pos[:, :, None, :] - pos[:, None, :, :]
     return np.sqrt(np.sum(diff * diff, axis=-1))
+
+
+def fujimori_slots(n_followers: int) -> dict[str, tuple[float, float]]:
+    """Nominal positions (x fwd, y left) [m] of ``leader_0`` and ``follower_k`` in the formation
+    leader's frame for the Fujimori Triangle / wedge with ``n_followers`` (1 to 4) followers."""
+    leaders, slots = _shape_slots("fujimori_triangle", n_followers, 0.0)
+    leader = np.array([-1, *leaders], dtype=np.int64)
+    offset = np.array([(0.0, 0.0), *slots], dtype=np.float64)
+    pos = formation_positions(leader[None], offset[None])[0]
+    return {name: (float(p[0]), float(p[1])) for name, p in zip(agent_names(n_followers + 1), pos)}

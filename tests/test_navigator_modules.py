@@ -298,18 +298,12 @@ def test_classify_sub_modes(hits: tuple[int, ...], flag: int | None) -> None:
 def test_back_and_detection_exclusion_of_tracking_set() -> None:
     cfg = NavigatorConfig()
     thr = avoidance.detection_thresholds(P1, cfg)
-    np.testing.assert_allclose(
-        thr,
-        [
-            cfg.detect_side,
-            cfg.detect_diagonal,
-            cfg.detect_front,
-            cfg.detect_front,
-            cfg.detect_front,
-            cfg.detect_diagonal,
-            cfg.detect_side,
-        ],
-    )
+    np.testing.assert_allclose(thr, np.maximum(cfg.detect_side, cfg.detect_front * np.abs(np.cos(P1))))
+    # calibration lowers a threshold below what the sonar saw of the formation at the start
+    start = np.array([0.155, 0.2, 0.19, 0.19, 2.8, 3.2, 2.2])
+    cal = avoidance.calibrated_thresholds(thr, start, 0.08, 0.05)
+    np.testing.assert_allclose(cal[:4], np.maximum(0.05, start[:4] - 0.08))
+    np.testing.assert_allclose(cal[4:], thr[4:])
     ranges = np.array([3.5, 3.5, 0.25, 0.12, 3.5, 3.5, 3.5])
     tracking = np.array([0, 1, 1, 1, 0, 0, 0], bool)
     # leader predicted at 0.30 m raw on sonars 1..3: sonar 2 (0.25) agrees with it, sonar 3 is much closer
@@ -354,5 +348,7 @@ def test_config_validation_and_previous_switches() -> None:
         NavigatorConfig(estimate_gain=0.0)
     with pytest.raises(ConfigError, match="unknown field"):
         NavigatorConfig().with_overrides(no_such=1)
-    with pytest.raises(ConfigError, match="new_leader_offsets"):
-        NavigatorConfig(form_change_leaders={"follower_0": "follower_7"})
+    with pytest.raises(ConfigError, match="formation_slots"):
+        NavigatorConfig(formation_slots={"follower_0": (0.0, 0.0)})
+    with pytest.raises(ConfigError, match=r"formation_slots\['follower_0'\]"):
+        NavigatorConfig(formation_slots={"leader_0": (0.0, 0.0), "follower_0": (float("nan"), 0.0)})

@@ -28,9 +28,11 @@ def _right_obstacle() -> np.ndarray:
     return r
 
 
-def _front_right_obstacle() -> np.ndarray:
+def _front_right_obstacle(neighbour_left: bool = True) -> np.ndarray:
     r = np.full(7, 3.5)
-    r[5] = 0.15  # -30 deg (outside F1's tracking set 1..4), below detect_diagonal: an obstacle ahead-right
+    r[5] = 0.15  # -30 deg (outside F1's tracking set 1..4), below its threshold: an obstacle ahead-right
+    if neighbour_left:
+        r[0] = 0.155  # +90 deg: F2 beside F1 where the Triangle puts it
     return r
 
 
@@ -99,10 +101,11 @@ def test_form_change_swaps_leader_references_and_waits() -> None:
     assert pol.formation_request() is None  # asked once
     assert st["leader"] == "follower_1" and st["shape_code"] == 71 and st["waiting"]
     np.testing.assert_array_equal(action, [0.0, 0.0])  # Wait
-    # the leader estimate jumps from L to F2's predicted place (behind-left of L)
-    lx, ly = before["leader_est_x"], before["leader_est_y"]
-    assert st["leader_est_x"] == pytest.approx(lx - 0.6 * math.cos(math.radians(30)), abs=0.02)
-    assert st["leader_est_y"] == pytest.approx(ly + 0.3, abs=0.02)
+    # the estimate jumps to F2's design place seen from F1's own pose (origin, heading 0): F2 - F1 slot
+    assert before["leader"] == "leader_0"
+    assert st["leader_est_x"] == pytest.approx(0.6 * math.cos(math.radians(15)) - 0.6 * math.cos(math.radians(30)),
+                                               abs=1e-6)
+    assert st["leader_est_y"] == pytest.approx(0.6 * math.sin(math.radians(15)) + 0.3, abs=1e-6)
     # still waiting (and standing) for wait_time, even once the obstacle is out of view
     for k in range(1, 19):
         act = pol.act(make_packet(time=t + 0.1 * k, ranges=_front_right_obstacle() if k < 5 else None))
@@ -230,3 +233,38 @@ def test_follower_holds_formation_on_ideal_sonar_readings() -> None:
     assert float(np.hypot(*rel)) == pytest.approx(0.6, abs=0.06)
     assert math.degrees(math.atan2(rel[1], rel[0]) - th) == pytest.approx(15.0, abs=8.0)
     assert pol.status()["mode_flag"] == FLAG_NF
+
+
+def _blocked(agent: str, gamma: float, ranges: np.ndarray) -> NavigatorPolicy:
+    pol = NavigatorPolicy()
+    pol.reset(make_packet(agent=agent, gamma_ref_deg=gamma), RNG)
+    pol.act(make_packet(agent=agent, time=0.1, gamma_ref_deg=gamma, ranges=ranges))
+    return pol
+
+
+def test_form_change_roles_are_decided_at_run_time() -> None:
+    # F2 blocked on its left (the mirrored world): it lines up behind F1, seen on its right
+    r = np.full(7, 3.5)
+    r[1] = 0.15  # +30 deg obstacle ahead-left
+    r[6] = 0.155  # -90 deg: F1 beside F2
+    req = _blocked("follower_1", -30.0, r).formation_request()
+    assert req is not None and req.follower == "follower_1" and req.leader == "follower_0"
+    # F1 blocked on its right but nobody seen on its left (a lone follower): Line behind its own leader
+    req = _blocked("follower_0", 15.0, _front_right_obstacle(neighbour_left=False)).formation_request()
+    assert req is not None and req.leader == "leader_0" and req.shape_code == 71 and req.bearing == 0.0
+    # F1 blocked on its LEFT: F2 is on the blocked side, so F1 does not line up behind it
+    r = np.full(7, 3.5)
+    r[1] = 0.05  # +30 deg (a tracking sonar): far shorter than the leader there -> an obstacle
+    r[0] = 0.155
+    req = _blocked("follower_0", 15.0, r).formation_request()
+    assert req is not None and req.leader == "leader_0"
+
+
+def test_normalise_command_refuses_non_finite_commands() -> None:
+    from formation_env.policies.base import NonFiniteCommandError, normalise_command
+
+    pkt = make_packet()
+    np.testing.assert_allclose(normalise_command(0.1, -10.0, pkt), [0.5, -1.0])
+    for v, w in ((math.nan, 0.0), (0.0, math.inf), (-math.inf, 0.0)):
+        with pytest.raises(NonFiniteCommandError, match="follower_0: policy command .* is not finite"):
+            normalise_command(v, w, pkt)

@@ -11,7 +11,12 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from formation_env.errors import FormationEnvError
 from formation_env.types import FormationChange, SensorPacket
+
+
+class NonFiniteCommandError(FormationEnvError, ValueError):
+    """A scripted policy produced a NaN or infinite command."""
 
 
 @runtime_checkable
@@ -34,9 +39,18 @@ class Policy(Protocol):
 
 
 def normalise_command(v: float, omega: float, packet: SensorPacket) -> np.ndarray:
-    """Turn a physical command (v [m/s], omega [rad/s]) into a clipped normalised action."""
+    """Turn a physical command (v [m/s], omega [rad/s]) into a clipped normalised action.
+
+    Raises:
+        NonFiniteCommandError: ``v`` or ``omega`` is NaN or infinite (a policy bug: it is reported,
+            never masked as a zero or a full-scale command).
+    """
+    if not (np.isfinite(v) and np.isfinite(omega)):
+        raise NonFiniteCommandError(
+            f"{packet.agent}: policy command (v={v!r} m/s, omega={omega!r} rad/s) at t={packet.time:.2f} s "
+            "is not finite; a policy must return finite commands"
+        )
     action = np.array([v / packet.v_max, omega / packet.omega_max], dtype=np.float64)
-    action = np.nan_to_num(action, nan=0.0, posinf=1.0, neginf=-1.0)
     return np.clip(action, -1.0, 1.0).astype(np.float32)
 
 

@@ -12,7 +12,7 @@ collision: terminate
 communication: false         # SMI needs no communication (paper)
 arena: {x_min: -1.5, x_max: 7.5, y_min: -2.5, y_max: 2.5, walls: true}
 obstacles:
-  - {type: ellipse, center: [2.0, -0.75], semi_axes: [0.65, 0.4], angle_deg: 0.0}   # x tuned (navigator helper): F1 meets it ~17-19 s
+  - {type: ellipse, center: [3.0, -0.65], semi_axes: [0.65, 0.4], angle_deg: 0.0}   # see docs/policies_navigator.md
 robots:
   leader:
     model: pioneer2

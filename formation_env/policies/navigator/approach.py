@@ -9,14 +9,15 @@ import numpy as np
 from formation_env.kinematics import wrap_angle
 
 
-def approach_target(pose: np.ndarray, d_f: float) -> np.ndarray:
+def approach_target(pose: np.ndarray, d_f: float, side: float = -1.0) -> np.ndarray:
     """Eq. 7: P = p_f1 + sqrt(2) d_f1 (cos, sin)(theta_f1 - pi/4), at t_k3.
 
     With F1 in line a distance d_f1 behind F2, P lies d_f1 to the right of F2: the right angle of
-    the isosceles triangle (F1, F2, P) is at F2.
+    the isosceles triangle (F1, F2, P) is at F2. ``side`` = +1 mirrors it (P to the left, angle
+    theta_f1 + pi/4) for a follower whose original slot is left of its Line leader.
     """
     r = math.sqrt(2.0) * d_f
-    ang = float(pose[2]) - math.pi / 4.0
+    ang = float(pose[2]) + math.copysign(math.pi / 4.0, side)
     return np.array([pose[0] + r * math.cos(ang), pose[1] + r * math.sin(ang)])
 
 

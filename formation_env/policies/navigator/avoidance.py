@@ -49,13 +49,24 @@ def sonar_groups(angles: np.ndarray) -> SonarGroups:
 
 
 def detection_thresholds(angles: np.ndarray, cfg: NavigatorConfig) -> np.ndarray:
-    """Per-sonar obstacle threshold on the raw reading [m] by |phi|: front / diagonal / side."""
-    a = np.abs(np.asarray(angles, dtype=np.float64))
-    return np.where(
-        a < np.radians(20.0),
-        cfg.detect_front,
-        np.where(a < np.radians(70.0), cfg.detect_diagonal, cfg.detect_side),
-    )
+    """Per-sonar obstacle threshold cap on the raw reading [m]: max(detect_side, detect_front |cos phi|).
+
+    Rule [RECON]: a sonar at phi sees an obstacle that the robot reaches after driving
+    reading * |cos phi|, so every sonar warns at the same forward distance ``detect_front``; the
+    side sonars keep ``detect_side`` (they only see what the robot brushes).
+    """
+    a = np.asarray(angles, dtype=np.float64)
+    return np.maximum(cfg.detect_side, cfg.detect_front * np.abs(np.cos(a)))
+
+
+def calibrated_thresholds(caps: np.ndarray, start_ranges: np.ndarray, margin: float, floor: float) -> np.ndarray:
+    """Thresholds that never fire on the formation itself [RECON].
+
+    At the start the robots stand in formation ([S0] IV: what the followers see then is the
+    formation), so each sonar's first reading ``start_ranges`` is a neighbour (or nothing). The threshold is the cap, lowered to that reading minus ``margin`` [m]
+    (sensor noise and formation wobble), but not below ``floor`` [m].
+    """
+    return np.maximum(floor, np.minimum(np.asarray(caps), np.asarray(start_ranges) - margin))
 
 
 def detect_obstacles(

@@ -70,14 +70,16 @@ class NavigatorConfig:
             Pioneer hardware cap (~1.75 rad/s, seed_facts F4).
 
     Form Change [S0 Sec. III.B.2 and IV; the trigger and durations are RECON]:
-        form_change_leaders: follower agent -> the agent it lines up behind at Form Change
-            ([S0]: F1 = follower_0 follows F2 = follower_1). Followers not listed never change.
-        line_distance, line_bearing: Line references (600 mm, 0 deg) [S0].
-        line_shape_code / triangle_shape_code: 71 / 73 [S0].
-        new_leader_offsets: initial guess of the new leader's position in the *old* leader's body
-            frame (x fwd, y left) [m] at Form Change, from the known Triangle design
-            (F2: d = 0.6 m, gamma = -30 deg -> (-0.520, +0.300)). [RECON] The paper only says the
-            estimate "was shifted to the trace of F2".
+        formation_slots: nominal position (x fwd, y left) [m] of every robot of the formation in the
+            formation leader's frame (design knowledge, like [S0]'s Triangle table); ``None`` = the
+            Fujimori Triangle / wedge of ``formation.fujimori_slots(4)``. Form Change decides at run
+            time [RECON]: the blocked follower lines up behind the neighbour whose slot lies farthest
+            towards the free side (the side without the detection), among those ahead of or abreast
+            of it (slot at most ``neighbour_behind`` [m] behind) within ``neighbour_radius`` [m] that
+            its sonars see where the design puts them; with none, behind its own leader. [S0]'s
+            experiment is the case F1 -> F2. The new leader's estimate starts at the neighbour's design
+            position seen from the follower's own dead-reckoned pose (its own heading, not the
+            leader's estimated heading, which obstacle echoes corrupt just before Form Change).
         wait_time: Wait duration at Form Change [s]. [RECON] About the time F2 needs at v0 to get
             0.6 m ahead of F1 (they start almost abreast): 0.6 m / 0.1 m/s = 6 s, less a margin.
         nr_clear_distance: N-r starts when no non-tracking sonar has seen anything closer than this
@@ -120,7 +122,12 @@ class NavigatorConfig:
         speed_gain: low-pass weight of a new leader heading / speed sample (0..1); the speed
             sample is the windowed displacement projected on the estimated heading (capped at v_max).
         estimate_turn_rate: the estimated leader heading turns by at most this [rad/s] (the leader's
-            own avoidance turns at <= ``omega_avoid``; quantisation noise must not spin it).
+            own turns are <= ``leader_omega``; quantisation noise and obstacle echoes must not spin it).
+
+    Guard [RECON]: guard_margin, guard_band, guard_watch: in N-f a forward sonar that saw a
+        neighbour closer than ``guard_watch`` [m] at the start and now reads more than
+        ``guard_margin`` [m] shorter caps the speed, ramping it to 0 over ``guard_band`` [m]
+        (2 sigma of the doubled sonar noise at 0.2 m is 0.04 m).
 
     SMI law [RECON, seed_facts 2.2]:
         k_d: distance gain [1/s]; k_gamma: bearing gain [1/s].
@@ -129,11 +136,16 @@ class NavigatorConfig:
             ~6 cm apart and a Pioneer's corners sweep 0.30 m when it turns, so N-f turns gently.
 
     Obstacle detection and sub-modes [RECON, seed_facts 2.4]. Detection thresholds are on the raw
-    sonar reading (transducer to echo) [m]; a sonar in the tracking set counts as an obstacle only
-    when its reading is shorter than the leader prediction by more than ``gate``:
-        detect_front: for |phi| < 20 deg; detect_diagonal: for 20 <= |phi| < 70 deg;
-        detect_side: for |phi| >= 70 deg. (The side threshold is small because the Triangle puts
-        F1 and F2 only ~0.06-0.1 m apart laterally: their 90 deg sonars see each other.)
+    sonar reading (transducer to echo) [m]; a sonar that may see the leader counts as an obstacle
+    detector only when its reading is shorter than what it would read of the leader
+    (``sonar.predicted_readings``) by more than ``shadow_margin``:
+        detect_front: cap of every threshold, scaled by |cos phi| (same forward warning distance for
+            every sonar); detect_side: the floor of that cap for the side sonars.
+        calibration_margin, detect_floor: each follower lowers a sonar's threshold to (its reading
+            in the first packet, when the robots stand in formation and every sonar has fired)
+            - ``calibration_margin`` [m], not below ``detect_floor`` [m], so that the
+            formation's own robots never count as obstacles. The one rule replaces the one-seed
+            ``detect_diagonal`` and holds for any formation the robots start in.
         back_distance: any front reading below this -> Back [m].
         v_slow: forward speed in Front / Front-Left / Front-Right [m/s].
         omega_avoid: turn rate in Front / Front-Left / Front-Right / Left-Front-Right [rad/s].
@@ -149,6 +161,15 @@ class NavigatorConfig:
 
     Leader goal seeking (policy ``navigator-leader``) [RECON]:
         leader_heading_gain: omega = gain * (goal bearing error) [1/s].
+        leader_omega: the leader's turn rate in avoidance and its cap when heading for the goal
+            [rad/s]: gentle, because its followers are a few cm behind it (see ``leader.py``).
+        leader_detect_front / _diagonal / _side: the leader's obstacle thresholds on the raw reading
+            [m]. Only its side sonars (|phi| >= 70 deg) turn it in Left / Right; a diagonal detection
+            alone holds the course (the obstacle is beside the path, not in it).
+            Rule for leader_omega: the followers' heading estimate lags the leader by ~1.5 s and the
+            Triangle leaves 3.5 cm between L's rear corner and F2, which a heading difference of
+            ~5 deg closes; 0.05 rad/s x 1.5 s = 4.3 deg. ``estimate_turn_rate`` is the same bound on
+            the estimate (no follower believes the leader turns faster than it can).
     """
 
     # switches
@@ -161,16 +182,13 @@ class NavigatorConfig:
     v_max: float = 0.2
     omega_max: float = 6.0
     # Form Change / N-r
-    form_change_leaders: dict[str, str] = field(default_factory=lambda: {"follower_0": "follower_1"})
+    formation_slots: dict[str, tuple[float, float]] | None = None
+    neighbour_behind: float = 0.2
+    neighbour_radius: float = 1.0
     line_distance: float = 0.6
     line_bearing: float = 0.0
     line_shape_code: int = SHAPE_LINE
     triangle_shape_code: int = SHAPE_TRIANGLE
-    new_leader_offsets: dict[str, tuple[float, float]] = field(
-        default_factory=lambda: {
-            "follower_1": (-0.6 * math.cos(math.radians(-30.0)), -0.6 * math.sin(math.radians(-30.0)))
-        }
-    )
     wait_time: float = 5.0
     nr_clear_distance: float = 0.8
     nr_clear_time: float = 2.0
@@ -196,7 +214,7 @@ class NavigatorConfig:
     heading_window: int = 20
     heading_min_travel: float = 0.3
     speed_gain: float = 0.2
-    estimate_turn_rate: float = 0.3
+    estimate_turn_rate: float = 0.05
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5
@@ -204,7 +222,11 @@ class NavigatorConfig:
     omega_follow_max: float = 0.8
     # avoidance
     detect_front: float = 0.45
-    detect_diagonal: float = 0.22
+    guard_margin: float = 0.04
+    guard_band: float = 0.05
+    guard_watch: float = 0.6
+    calibration_margin: float = 0.08
+    detect_floor: float = 0.05
     detect_side: float = 0.12
     back_distance: float = 0.15
     v_slow: float = 0.05
@@ -220,6 +242,10 @@ class NavigatorConfig:
     final_stop: float = 0.05
     # leader
     leader_heading_gain: float = 1.0
+    leader_omega: float = 0.05
+    leader_detect_front: float = 0.45
+    leader_detect_diagonal: float = 0.3
+    leader_detect_side: float = 0.05
 
     def __post_init__(self) -> None:
         positive = (
@@ -228,6 +254,7 @@ class NavigatorConfig:
             "omega_max",
             "line_distance",
             "nr_clear_distance",
+            "neighbour_radius",
             "nr_reach_distance",
             "nr_gain_heading",
             "nr_timeout",
@@ -237,15 +264,24 @@ class NavigatorConfig:
             "k_d",
             "k_gamma",
             "detect_front",
-            "detect_diagonal",
             "detect_side",
+            "calibration_margin",
+            "guard_band",
+            "guard_watch",
+            "detect_floor",
             "omega_avoid",
             "final_radius",
             "leader_heading_gain",
+            "leader_omega",
+            "leader_detect_front",
+            "leader_detect_diagonal",
+            "leader_detect_side",
             "back_time",
         )
         non_negative = (
             "wait_time",
+            "guard_margin",
+            "neighbour_behind",
             "nr_clear_time",
             "nr_min_line_time",
             "keep_time",
@@ -290,20 +326,23 @@ class NavigatorConfig:
                 f"NavigatorConfig.final_stop = {self.final_stop!r}: "
                 f"must be < final_radius = {self.final_radius!r}"
             )
-        if not isinstance(self.form_change_leaders, dict):
-            raise ConfigError(
-                f"NavigatorConfig.form_change_leaders = {self.form_change_leaders!r}: must be a dict"
-            )
-        for follower, new_leader in self.form_change_leaders.items():
-            if follower == new_leader:
+        if self.formation_slots is not None:
+            if not isinstance(self.formation_slots, dict) or "leader_0" not in self.formation_slots:
                 raise ConfigError(
-                    f"NavigatorConfig.form_change_leaders[{follower!r}]: a robot cannot follow itself"
+                    f"NavigatorConfig.formation_slots = {self.formation_slots!r}: must be a dict agent -> (x, y) "
+                    "that includes 'leader_0'"
                 )
-            if new_leader not in self.new_leader_offsets:
-                raise ConfigError(
-                    f"NavigatorConfig.new_leader_offsets: missing entry for {new_leader!r} "
-                    f"(needed by form_change_leaders[{follower!r}])"
-                )
+            for agent, xy in self.formation_slots.items():
+                if len(tuple(xy)) != 2 or not all(math.isfinite(float(c)) for c in xy):
+                    raise ConfigError(f"NavigatorConfig.formation_slots[{agent!r}] = {xy!r}: must be two finite numbers")
+
+    def slots(self) -> dict[str, tuple[float, float]]:
+        """The formation design used by Form Change (``formation_slots`` or the Fujimori wedge)."""
+        if self.formation_slots is not None:
+            return {k: (float(v[0]), float(v[1])) for k, v in self.formation_slots.items()}
+        from formation_env.formation import fujimori_slots
+
+        return fujimori_slots(4)
 
     @classmethod
     def previous(cls, **overrides: Any) -> NavigatorConfig:

@@ -28,20 +28,35 @@ from formation_env.types import SensorPacket
 
 
 class LeaderNavigator:
-    """State machine of the leader; ``step(packet)`` returns (v [m/s], omega [rad/s])."""
+    """State machine of the leader; ``step(packet)`` returns (v [m/s], omega [rad/s]).
+
+    [RECON] The leader drives a formation whose followers sit a few centimetres behind it (the
+    Triangle leaves 3.5 cm between L's rear and F2's front), so it avoids without braking and turns
+    gently: in A-mode it keeps v0 and turns at ``leader_omega`` towards the side chosen on entering
+    A-mode (the freer one, held until the obstacle is passed so that it does not dither); it reverses
+    only when a front reading is below ``back_distance``. Its thresholds are longer than the
+    followers' (nothing of the formation is in front of it): the distance needed to side-step a
+    ``leader_clearance`` wide obstacle at turn radius v0 / leader_omega.
+    """
 
     def __init__(self, config: NavigatorConfig) -> None:
         self.cfg = config
 
     def reset(self, packet: SensorPacket) -> None:
+        cfg = self.cfg
         self.angles = np.asarray(packet.sonar_angles, dtype=np.float64)
         self.groups = avoidance.sonar_groups(self.angles)
-        self.thresholds = avoidance.detection_thresholds(self.angles, self.cfg)
+        a = np.abs(self.angles)
+        self.thresholds = np.where(
+            a < np.radians(20.0), cfg.leader_detect_front,
+            np.where(a < np.radians(70.0), cfg.leader_detect_diagonal, cfg.leader_detect_side),
+        )
         self.flag = FLAG_NF
         self.command = (0.0, 0.0)
         self.a_command = (0.0, 0.0)
         self.keep_until = -math.inf
         self.back_until = -math.inf
+        self.side = 0.0
         self.shape_code = int(packet.shape_code)
         self.goal_distance = math.nan
         self.arrived = False
@@ -52,13 +67,16 @@ class LeaderNavigator:
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         ranges = np.asarray(packet.sonar_ranges, dtype=np.float64)
         self.shape_code = int(packet.shape_code)
-        if packet.goal is not None and float(np.hypot(*(np.asarray(packet.goal) - pose[:2]))) < cfg.final_stop:
+        goal = packet.goal
+        if goal is not None and float(np.hypot(*(np.asarray(goal) - pose[:2]))) < cfg.final_stop:
             self.arrived = True
         if self.arrived:  # at the goal: stay stopped (no more avoidance manoeuvres)
             self.flag = FLAG_FINAL
             self.command = (0.0, 0.0)
             return 0.0, 0.0
         detected = avoidance.detect_obstacles(ranges, self.thresholds)
+        if goal is not None:  # nothing beyond the goal matters (the followers stop there too)
+            detected &= ranges < float(np.hypot(*(np.asarray(goal) - pose[:2]))) + cfg.final_radius
         flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
         if t < self.back_until:
             flag = avoidance.FLAG_BACK
@@ -66,7 +84,9 @@ class LeaderNavigator:
             self.back_until = t + cfg.back_time
         previous = self.flag
         if flag is not None:
-            command = avoidance.avoidance_command(flag, ranges, self.groups, self.thresholds, cfg)
+            if previous not in A_FLAGS and previous != FLAG_NS:
+                self.side = self._free_side(detected, ranges, pose, goal)
+            command = self._avoid(flag, detected, ranges)
             self.a_command = command
             self.flag = flag
         elif cfg.use_keep_command and (previous in A_FLAGS or (previous == FLAG_NS and t < self.keep_until)):
@@ -75,11 +95,40 @@ class LeaderNavigator:
             command = self.a_command
             self.flag = FLAG_NS
         else:
-            command = self._seek(pose, packet.goal)
+            command = self._seek(pose, goal)
         v = float(np.clip(command[0], -cfg.v_max, cfg.v_max))
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
         self.command = (v, w)
         return v, w
+
+    def _free_side(self, detected: np.ndarray, ranges: np.ndarray, pose: np.ndarray, goal: np.ndarray | None) -> float:
+        """+1 turn left / -1 right: away from the detections' mean bearing (towards the goal on a tie)."""
+        mean = float(np.mean(self.angles[detected])) if detected.any() else 0.0
+        if abs(mean) > np.radians(5.0):
+            return -1.0 if mean > 0 else 1.0
+        if goal is not None:
+            err = float(wrap_angle(math.atan2(goal[1] - pose[1], goal[0] - pose[0]) - pose[2]))
+            if abs(err) > np.radians(5.0):
+                return 1.0 if err > 0 else -1.0
+        left = float(np.max(ranges[self.groups.left])) if self.groups.left.any() else 0.0
+        right = float(np.max(ranges[self.groups.right])) if self.groups.right.any() else 0.0
+        return 1.0 if left >= right else -1.0
+
+    def _avoid(self, flag: int, detected: np.ndarray, ranges: np.ndarray) -> tuple[float, float]:
+        cfg = self.cfg
+        if flag == avoidance.FLAG_BACK:
+            return -cfg.v_back, 0.0
+        if flag == avoidance.FLAG_LEFT_RIGHT:
+            return avoidance.avoidance_command(flag, ranges, self.groups, self.thresholds, cfg, detected)
+        if flag in (avoidance.FLAG_LEFT, avoidance.FLAG_RIGHT):  # beside it: turn away by the intrusion only
+            side = np.abs(self.angles) >= np.radians(70.0)  # only what it would brush turns it
+            group = (self.groups.left if flag == avoidance.FLAG_LEFT else self.groups.right) & side
+            if not group.any():
+                return cfg.v0, 0.0
+            intrusion = float(np.max(np.where(detected, self.thresholds - ranges, 0.0)[group]))
+            turn = min(cfg.leader_omega, cfg.k_side * cfg.leader_omega * max(intrusion, 0.0) / 0.1)
+            return cfg.v0, -turn if flag == avoidance.FLAG_LEFT else turn
+        return cfg.v0, self.side * cfg.leader_omega
 
     def _seek(self, pose: np.ndarray, goal: np.ndarray | None) -> tuple[float, float]:
         cfg = self.cfg
@@ -90,7 +139,7 @@ class LeaderNavigator:
         dist = math.hypot(dx, dy)
         self.goal_distance = dist
         err = float(wrap_angle(math.atan2(dy, dx) - pose[2]))
-        omega = float(np.clip(cfg.leader_heading_gain * err, -cfg.omega_avoid, cfg.omega_avoid))
+        omega = float(np.clip(cfg.leader_heading_gain * err, -cfg.leader_omega, cfg.leader_omega))
         v = cfg.v0 * max(0.0, math.cos(err))
         if dist < cfg.final_radius:
             self.flag = FLAG_FINAL

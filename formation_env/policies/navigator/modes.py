@@ -112,7 +112,10 @@ class FollowerNavigator:
         self.angles = np.asarray(packet.sonar_angles, dtype=np.float64)
         self.positions = np.asarray(packet.sonar_positions, dtype=np.float64).reshape(-1, 2)
         self.groups = avoidance.sonar_groups(self.angles)
-        self.thresholds = avoidance.detection_thresholds(self.angles, cfg)
+        self.caps = avoidance.detection_thresholds(self.angles, cfg)
+        self._start_min = np.asarray(packet.sonar_ranges, dtype=np.float64).copy()
+        self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
+                                                          cfg.detect_floor)
         self.half_cone = 0.5 * float(packet.cone_width)
         self.along = self.positions[:, 0] * np.cos(self.angles) + self.positions[:, 1] * np.sin(self.angles)
         if packet.leader is None:
@@ -130,7 +133,7 @@ class FollowerNavigator:
             shape_code=self.original[3],
         )
         self.est = LeaderEstimate(cfg.heading_window, cfg.heading_min_travel, cfg.speed_gain, cfg.v0, self.dt,
-                                  max_turn_rate=cfg.estimate_turn_rate, v_cap=cfg.v_max)
+                                  max_turn_rate=cfg.estimate_turn_rate, v_cap=cfg.v0)
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         # [S0 IV]: the robots start in formation; what they detect first is taken to be the leader.
         self.est.reset(
@@ -140,6 +143,8 @@ class FollowerNavigator:
             self.angles, self.state.gamma_ref, cfg.assign_half_width
         )
         self.state.timers.last_fix = float(packet.time)
+        self.slots = cfg.slots()
+        self._line_rel = np.zeros(2)
         self.prev_theta = float(pose[2])
         self.events = []
         self._request = None
@@ -197,17 +202,60 @@ class FollowerNavigator:
             cfg.use_form_change
             and not self.state.form_changed
             and (flag in _FRONT_FLAGS or ahead)
-            and self.agent in cfg.form_change_leaders
+            and self.agent in self.slots
         )
+
+    def _free_side(self) -> float:
+        """+1 (left) or -1 (right): the side away from the detections (the freer side on a tie)."""
+        det = self._detected
+        if det.any():
+            mean = float(np.mean(self.angles[det]))
+            if abs(mean) > 1e-6:
+                return -1.0 if mean > 0 else 1.0
+        left = float(np.max(self._ranges[self.groups.left])) if self.groups.left.any() else 0.0
+        right = float(np.max(self._ranges[self.groups.right])) if self.groups.right.any() else 0.0
+        return 1.0 if left >= right else -1.0
+
+    def _sees(self, rel: np.ndarray) -> bool:
+        """Whether a sonar sees a robot at ``rel`` (own body frame) [m]: a reading at that range."""
+        d = float(np.hypot(rel[0], rel[1]))
+        bearing = math.atan2(rel[1], rel[0])
+        h = self.half_cone + math.atan2(self.cfg.visibility_radius, max(d, 0.1))
+        near = np.abs(wrap_angle(self.angles - bearing)) <= h
+        centre = sonar.centre_ranges(self._ranges, self.angles, self.positions, self.cfg.echo_depth)
+        return bool(np.any(near & (np.abs(centre - d) <= self.cfg.gate_max)))
+
+    def _choose_new_leader(self) -> tuple[str, np.ndarray]:
+        """Run-time Form Change role: (new leader, its design position relative to me, own frame)."""
+        cfg = self.cfg
+        mine = np.asarray(self.slots[self.agent])
+        side = self._free_side()
+        best: tuple[float, str, np.ndarray] | None = None
+        for other, xy in self.slots.items():
+            if other == self.agent:
+                continue
+            rel = np.asarray(xy) - mine
+            lateral = side * float(rel[1])
+            if rel[0] < -cfg.neighbour_behind or np.hypot(*rel) > cfg.neighbour_radius or lateral <= 0.0:
+                continue
+            if not self._sees(rel):
+                continue
+            if best is None or lateral > best[0]:
+                best = (lateral, other, rel)
+        if best is None:  # no free neighbour seen: line up behind the own leader
+            own = self.original[0]
+            rel = np.asarray(self.slots.get(own, mine + np.array([self.original[1], 0.0]))) - mine
+            return own, rel
+        return best[1], best[2]
 
     def _form_change(self, t: float, pose: np.ndarray) -> None:
         cfg = self.cfg
         st = self.state
-        new_leader = cfg.form_change_leaders[self.agent]
-        off = np.asarray(cfg.new_leader_offsets[new_leader], dtype=np.float64)
-        c, s = math.cos(self.est.theta), math.sin(self.est.theta)
-        guess = self.est.position + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
-        self.est.reassign(guess, self.est.theta)
+        new_leader, rel = self._choose_new_leader()
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        guess = pose[:2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+        self.est.reassign(guess, float(pose[2]))
+        self._line_rel = rel
         st.leader, st.d_ref, st.gamma_ref, st.shape_code = (
             new_leader,
             cfg.line_distance,
@@ -231,15 +279,25 @@ class FollowerNavigator:
         )
         self._log(t, f"Form Change: {self.agent} -> Line behind {new_leader}")
 
+    def _reconstruction_target(self, pose: np.ndarray, d_f: float) -> np.ndarray:
+        """P(t_k3): Eq. 7 when the original slot is beside the Line leader ([S0]'s case, either side),
+        else the original slot relative to the Line leader's estimate (design position)."""
+        rel = -np.asarray(self._line_rel)  # my original slot relative to the Line leader's slot
+        if abs(rel[1]) >= abs(rel[0]):
+            return approach.approach_target(pose, d_f, side=-1.0 if rel[1] < 0 else 1.0)  # Eq. 7
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
     def _start_reconstruction(self, t: float, pose: np.ndarray, goal: np.ndarray | None) -> None:
         cfg = self.cfg
         st = self.state
         d_f, _ = self._leader_geometry(pose)
-        target = approach.approach_target(pose, d_f)  # Eq. 7
+        target = self._reconstruction_target(pose, d_f)  # Eq. 7
         theta_p = approach.target_heading(target, goal) if goal is not None else float(pose[2])  # Eq. 8
         leader, d_ref, gamma_ref, shape = self.original
-        base = self.est.position if cfg.eq9_literal else target
-        self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)  # Eq. 9
+        if st.leader != leader:  # Eq. 9 (nothing to re-assign when the Line leader was the own leader)
+            base = self.est.position if cfg.eq9_literal else target
+            self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)
         st.leader, st.d_ref, st.gamma_ref, st.shape_code = leader, d_ref, gamma_ref, shape
         st.reconstruction = _Reconstruction(target=target, theta_p=theta_p, start=t)
         st.timers.last_fix = t
@@ -264,7 +322,10 @@ class FollowerNavigator:
 
         # --- obstacle detection (tracking sonars excluded unless clearly short of the leader)
         d_hat, g_hat = self._leader_geometry(pose)
-        leader_raw = d_hat - self.along - cfg.echo_depth
+        # what each sonar would read of the leader: an obstacle in front of it reads clearly shorter
+        leader_raw = sonar.predicted_readings(d_hat, g_hat, self.angles, self.positions, self.half_cone,
+                                              cfg.echo_depth)
+        leader_raw = np.where(np.isfinite(leader_raw), leader_raw, d_hat - self.along - cfg.echo_depth)
         tracking = self._exclusion_mask(g_hat)
         detected = avoidance.detect_obstacles(ranges, self.thresholds, tracking, leader_raw, cfg.shadow_margin)
         near = ranges < cfg.nr_clear_distance
@@ -360,6 +421,9 @@ class FollowerNavigator:
                 st.reconstruction = None
                 self._reconstructed = True
                 self._log(t, f"Reconstruction done: {self.agent} tracks {st.leader} again")
+                # at P the follower is in its slot: its leader is where its references put it (as at
+                # the start, [S0] IV); the Eq. 9 estimate only bridged the approach [RECON]
+                self.est.reassign(fix_from_measurement(pose, st.d_ref, st.gamma_ref), self.est.theta, cfg.v0)
                 _, g = self._leader_geometry(pose)
                 st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
             else:
@@ -422,9 +486,27 @@ class FollowerNavigator:
         )
         if flag == FLAG_FINAL:
             v = max(v, -cfg.v_slow)
+        v = min(v, self._guard_speed(ranges))
         omega = float(np.clip(omega, -cfg.omega_follow_max, cfg.omega_follow_max))
         st.flag = flag
         return v, omega
+
+    def _guard_speed(self, ranges: np.ndarray) -> float:
+        """Speed cap [m/s] that keeps a follower off the robot in front of it [RECON].
+
+        A forward sonar (|phi| < 70 deg) that saw a neighbour at the start and now reads more than
+        ``guard_margin`` [m] shorter than then means that neighbour came closer than the formation
+        puts it (the leader turning towards the follower, say): the speed is ramped from v0 down to
+        0 over a further ``guard_band`` [m]. Nothing is capped while every such reading is normal.
+        """
+        cfg = self.cfg
+        watch = (np.abs(self.angles) < np.radians(70.0)) & (self._start_min < cfg.guard_watch)
+        if not watch.any():
+            return math.inf
+        excess = float(np.max((self._start_min - cfg.guard_margin - ranges)[watch]))
+        if excess <= 0.0:
+            return math.inf
+        return cfg.v0 * max(0.0, 1.0 - excess / cfg.guard_band)
 
     # ------------------------------------------------------------- reporting
     def pop_request(self) -> FormationChange | None:

@@ -220,3 +220,36 @@ def visibility_bearing(
     run = np.zeros(count, dtype=bool)
     run[i_a:i_b + 1] = True
     return 0.5 * (lower + upper), run
+
+
+def predicted_readings(
+    distance: float,
+    bearing: float,
+    angles: np.ndarray,
+    positions: np.ndarray,
+    half_cone: float,
+    body_radius: float,
+) -> np.ndarray:
+    """Raw reading [m] each sonar would give of a robot (a disc of ``body_radius``) at (distance, bearing).
+
+    The echo comes from the nearest point of the disc inside the cone: on the beam's side of the
+    disc when the disc centre is within ``half_cone`` of the axis, else along the cone's edge ray
+    (infinite when the edge ray misses the disc). Used to tell an obstacle in front of the leader
+    (a reading clearly shorter than this) from the leader itself [RECON].
+
+    Args:
+        distance, bearing: predicted centre-to-centre distance [m] and bearing [rad] (own frame).
+        angles: (S,) mounting angles [rad]; positions: (S, 2) transducer positions [m].
+        half_cone: half the cone width [rad]; body_radius: effective radius of the robot [m].
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    cx = distance * np.cos(bearing) - positions[:, 0]
+    cy = distance * np.sin(bearing) - positions[:, 1]
+    dist = np.hypot(cx, cy)
+    off = np.abs(np.angle(np.exp(1j * (np.arctan2(cy, cx) - angles))))
+    delta = np.maximum(off - half_cone, 0.0)
+    lateral = dist * np.sin(np.minimum(delta, np.pi / 2))
+    inside = (lateral < body_radius) & (delta < np.pi / 2)
+    chord = np.sqrt(np.maximum(body_radius**2 - lateral**2, 0.0))
+    return np.where(inside, np.maximum(dist * np.cos(np.minimum(delta, np.pi / 2)) - chord, 0.0), np.inf)

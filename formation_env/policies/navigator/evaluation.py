@@ -1,0 +1,175 @@
+"""Success criterion and many-seed evaluation of the navigator (used by tests, ablation, reproduction).
+
+Success of one episode (issue 10): the leader reaches the goal, no collision of any kind happens,
+and at the end every pairwise distance is within ``pair_tolerance`` (0.2 m) of its nominal value.
+Rates are reported with a Wilson 95 % interval. Run ``python -m formation_env.policies.navigator.evaluation
+--help`` for a command-line sweep. Units: m, s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import math
+from collections import Counter
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+PAIR_TOLERANCE = 0.2  # [m] final |l~_ij - l_ij| allowed for success
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score 95 % interval of a binomial rate (lo, hi), both in [0, 1]; (0, 1) when n = 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mean_ci(values: Iterable[float], z: float = 1.959964) -> tuple[float, float, int]:
+    """(mean, half width of the normal-approximation 95 % interval, count) of the finite values."""
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    if x.size == 0:
+        return math.nan, math.nan, 0
+    half = z * float(x.std(ddof=1)) / math.sqrt(x.size) if x.size > 1 else math.nan
+    return float(x.mean()), half, int(x.size)
+
+
+@dataclass
+class Outcome:
+    """Verdict on one episode: ``success`` and, if it failed, the first cause (a short text)."""
+
+    success: bool
+    cause: str
+    final_pair_error: float
+    events: dict[str, float] = field(default_factory=dict)
+
+
+def _first_event_times(log: Any, agent: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, st in enumerate(log.status):
+        text = (st.get(agent) or {}).get("event") or ""
+        for name in ("Form Change", "N-r start", "Reconstruction done"):
+            if name in text and name not in out:
+                out[name] = float(log.time[k])
+    return out
+
+
+def judge(result: Any, pair_tolerance: float = PAIR_TOLERANCE) -> Outcome:
+    """Apply the success criterion to an :class:`~formation_env.episode.EpisodeResult`."""
+    m, log = result.metrics, result.log
+    final = float(np.max(np.abs(log.pair_error[-1]))) if log.pair_error.size else 0.0
+    events: dict[str, float] = {}
+    for agent in log.agents[1:]:
+        for name, t in _first_event_times(log, agent).items():
+            events.setdefault(name, t)
+    collisions = [e for e in log.events if e[2].startswith("collision")]
+    if collisions:
+        t, agent, text = collisions[0]
+        kind = "obstacle" if "obstacle" in text else "robot"
+        return Outcome(False, f"{kind} collision: {agent} {text} at {t:.1f} s", final, events)
+    if not m.get("goal_reached"):
+        return Outcome(False, "leader did not reach the goal", final, events)
+    if final > pair_tolerance:
+        n = log.pair_error.shape[1]
+        i, j = np.unravel_index(int(np.argmax(np.abs(log.pair_error[-1]))), (n, n))
+        return Outcome(
+            False, f"final pair error {final:.2f} m > {pair_tolerance} m ({log.agents[i]}-{log.agents[j]})",
+            final, events,
+        )
+    return Outcome(True, "", final, events)
+
+
+@dataclass
+class Sweep:
+    """Outcomes of many episodes of one setting."""
+
+    label: str
+    outcomes: list[Outcome]
+    seeds: list[int]
+
+    @property
+    def successes(self) -> int:
+        return sum(o.success for o in self.outcomes)
+
+    @property
+    def rate(self) -> float:
+        return self.successes / max(1, len(self.outcomes))
+
+    def summary(self) -> str:
+        """One line: rate, Wilson interval, failure causes (grouped by kind and agent)."""
+        n = len(self.outcomes)
+        lo, hi = wilson_interval(self.successes, n)
+        causes = Counter(o.cause.split(" at ")[0].split(" (")[0] for o in self.outcomes if not o.success)
+        failed = [s for s, o in zip(self.seeds, self.outcomes) if not o.success]
+        text = f"{self.label}: {self.successes}/{n} = {100 * self.rate:.0f} % (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %)"
+        if causes:
+            text += "; failures: " + ", ".join(f"{c} x{k}" for c, k in causes.most_common())
+            text += f"; failed seeds {failed[:20]}"
+        return text
+
+
+def sweep(
+    scenario: Any,
+    seeds: Iterable[int],
+    label: str = "",
+    follower_policy: Any = "navigator",
+    leader_policy: Any = "navigator-leader",
+    policy_params: Mapping[str, Mapping[str, Any]] | None = None,
+    progress: bool = False,
+    **overrides: Any,
+) -> Sweep:
+    """Run one episode per seed (one process) and judge each."""
+    from formation_env.episode import run_episode
+    from formation_env.progress import Progress
+
+    seeds = list(seeds)
+    outcomes = []
+    with Progress(len(seeds), enabled=progress, desc=label or "episodes", unit="episode") as bar:
+        for s in seeds:
+            res = run_episode(scenario, follower_policy, leader_policy=leader_policy, seed=s,
+                              policy_params=policy_params, **overrides)
+            outcomes.append(judge(res))
+            bar.update(f"seed {s}")
+    return Sweep(label or str(scenario), outcomes, seeds)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line: ``--scenario NAME --seeds 0-99 [--noise-scale X] [--followers N] [--set k=v ...]``."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="fujimori2018_large_obstacle")
+    ap.add_argument("--seeds", default="0-29", help="a-b (inclusive) or comma list")
+    ap.add_argument("--noise-scale", type=float, default=None)
+    ap.add_argument("--policy", default="navigator")
+    ap.add_argument("--set", nargs="*", default=[], help="NavigatorConfig overrides k=v (followers and leader)")
+    ap.add_argument("--progress", action="store_true")
+    args = ap.parse_args(argv)
+    if "-" in args.seeds:
+        a, b = args.seeds.split("-")
+        seeds = list(range(int(a), int(b) + 1))
+    else:
+        seeds = [int(s) for s in args.seeds.split(",")]
+    params: dict[str, Any] = {}
+    for kv in args.set:
+        k, v = kv.split("=", 1)
+        params[k] = ast.literal_eval(v)
+    overrides: dict[str, Any] = {}
+    if args.noise_scale is not None:
+        overrides["noise_scale"] = args.noise_scale
+    pp = {args.policy: params, "navigator-leader": params} if params else None
+    result = sweep(args.scenario, seeds, label=f"{args.scenario} {args.policy} {args.set}", follower_policy=args.policy,
+                   policy_params=pp, progress=args.progress, **overrides)
+    print(result.summary())
+    for s, o in zip(result.seeds, result.outcomes):
+        if not o.success:
+            print(f"  seed {s}: {o.cause}; events {o.events}")
+
+
+if __name__ == "__main__":
+    main()
