@@ -52,7 +52,7 @@ def test_keep_command_holds_the_last_a_command_for_keep_time() -> None:
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(agent="follower_1", gamma_ref_deg=-30.0), RNG)
     t = 0.0
-    for _ in range(5):
+    for _ in range(12):  # past the 1 s start calibration
         t += 0.1
         pol.act(make_packet(agent="follower_1", time=t, gamma_ref_deg=-30.0))
         assert pol.status()["mode_flag"] == FLAG_NF
@@ -75,7 +75,7 @@ def test_keep_command_holds_the_last_a_command_for_keep_time() -> None:
 
 
 def test_previous_algorithm_has_no_keep_command() -> None:
-    pol = NavigatorPolicy(previous=True)
+    pol = NavigatorPolicy(previous=True, calibration_time=0.0)
     pol.reset(make_packet(agent="follower_1", gamma_ref_deg=-30.0), RNG)
     pol.act(make_packet(agent="follower_1", time=0.1, ranges=_right_obstacle(), gamma_ref_deg=-30.0))
     assert pol.status()["mode_flag"] == FLAG_RIGHT
@@ -84,7 +84,7 @@ def test_previous_algorithm_has_no_keep_command() -> None:
 
 
 def test_form_change_swaps_leader_references_and_waits() -> None:
-    cfg = NavigatorConfig(wait_time=2.0)
+    cfg = NavigatorConfig(wait_time=2.0, calibration_time=0.0)
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(), RNG)
     pol.act(make_packet(time=0.1))
@@ -114,7 +114,8 @@ def test_form_change_swaps_leader_references_and_waits() -> None:
 
 
 def test_reconstruction_requests_the_original_formation_and_finishes_at_p() -> None:
-    cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0)
+    cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0,
+                          calibration_time=0.0)
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(), RNG)
     pol.act(make_packet(time=0.1, ranges=_front_right_obstacle()))
@@ -236,7 +237,7 @@ def test_follower_holds_formation_on_ideal_sonar_readings() -> None:
 
 
 def _blocked(agent: str, gamma: float, ranges: np.ndarray) -> NavigatorPolicy:
-    pol = NavigatorPolicy()
+    pol = NavigatorPolicy(calibration_time=0.0)
     pol.reset(make_packet(agent=agent, gamma_ref_deg=gamma), RNG)
     pol.act(make_packet(agent=agent, time=0.1, gamma_ref_deg=gamma, ranges=ranges))
     return pol
@@ -268,3 +269,15 @@ def test_normalise_command_refuses_non_finite_commands() -> None:
     for v, w in ((math.nan, 0.0), (0.0, math.inf), (-math.inf, 0.0)):
         with pytest.raises(NonFiniteCommandError, match="follower_0: policy command .* is not finite"):
             normalise_command(v, w, pkt)
+
+
+def test_start_calibration_takes_what_is_seen_in_the_first_second_for_the_formation() -> None:
+    pol = NavigatorPolicy()
+    pol.reset(make_packet(), RNG)
+    r = _front_right_obstacle()
+    pol.act(make_packet(time=0.5, ranges=r))  # inside calibration_time: a neighbour, not an obstacle
+    assert pol.status()["mode_flag"] == FLAG_NF and pol.formation_request() is None
+    r2 = r.copy()
+    r2[5] = 0.15 - pol.config.calibration_margin - 0.01  # later and clearly closer than at the start
+    pol.act(make_packet(time=1.5, ranges=r2))
+    assert pol.status()["mode_flag"] != FLAG_NF and pol.formation_request() is not None

@@ -63,7 +63,8 @@ def calibrated_thresholds(caps: np.ndarray, start_ranges: np.ndarray, margin: fl
     """Thresholds that never fire on the formation itself [RECON].
 
     At the start the robots stand in formation ([S0] IV: what the followers see then is the
-    formation), so each sonar's first reading ``start_ranges`` is a neighbour (or nothing). The threshold is the cap, lowered to that reading minus ``margin`` [m]
+    formation), so each sonar's shortest reading ``start_ranges`` over the first second is a
+    neighbour (or nothing). The threshold is the cap, lowered to that reading minus ``margin`` [m]
     (sensor noise and formation wobble), but not below ``floor`` [m].
     """
     return np.maximum(floor, np.minimum(np.asarray(caps), np.asarray(start_ranges) - margin))

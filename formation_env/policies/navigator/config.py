@@ -141,9 +141,11 @@ class NavigatorConfig:
     (``sonar.predicted_readings``) by more than ``shadow_margin``:
         detect_front: cap of every threshold, scaled by |cos phi| (same forward warning distance for
             every sonar); detect_side: the floor of that cap for the side sonars.
-        calibration_margin, detect_floor: each follower lowers a sonar's threshold to (its reading
-            in the first packet, when the robots stand in formation and every sonar has fired)
-            - ``calibration_margin`` [m], not below ``detect_floor`` [m], so that the
+        calibration_time, calibration_margin, detect_floor: each follower lowers a sonar's threshold
+            to (its shortest reading during the first ``calibration_time`` [s]) - ``calibration_margin``
+            [m], not below ``detect_floor`` [m]. [S0] IV: the robots start in formation and "an object
+            detected by F1 and F2 during a few initial seconds was L"; so whatever is seen then is the
+            formation (L's corners enter the diagonal cones as L pulls away), and the
             formation's own robots never count as obstacles. The one rule replaces the one-seed
             ``detect_diagonal`` and holds for any formation the robots start in.
         back_distance: any front reading below this -> Back [m].
@@ -225,6 +227,7 @@ class NavigatorConfig:
     guard_margin: float = 0.04
     guard_band: float = 0.05
     guard_watch: float = 0.6
+    calibration_time: float = 1.0
     calibration_margin: float = 0.08
     detect_floor: float = 0.05
     detect_side: float = 0.12
@@ -280,6 +283,7 @@ class NavigatorConfig:
         )
         non_negative = (
             "wait_time",
+            "calibration_time",
             "guard_margin",
             "neighbour_behind",
             "nr_clear_time",

@@ -114,6 +114,7 @@ class FollowerNavigator:
         self.groups = avoidance.sonar_groups(self.angles)
         self.caps = avoidance.detection_thresholds(self.angles, cfg)
         self._start_min = np.asarray(packet.sonar_ranges, dtype=np.float64).copy()
+        self._calibrate_until = float(packet.time) + cfg.calibration_time
         self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
                                                           cfg.detect_floor)
         self.half_cone = 0.5 * float(packet.cone_width)
@@ -316,6 +317,10 @@ class FollowerNavigator:
         ranges = np.asarray(packet.sonar_ranges, dtype=np.float64)
         fired = np.asarray(packet.sonar_fired, dtype=bool)
         self._event = None
+        if t <= self._calibrate_until:  # [S0] IV: what is seen in the first seconds is the formation
+            self._start_min = np.minimum(self._start_min, np.where(fired, ranges, np.inf))
+            self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
+                                                              cfg.detect_floor)
         self._ranges = ranges
         self._time = t
         previous_flag = st.flag
