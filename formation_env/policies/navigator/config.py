@@ -87,11 +87,29 @@ class NavigatorConfig:
         nr_min_line_time: earliest N-r start after the Form Change [s] (the obstacle must have been
             passed, not merely not yet seen). [RECON]
         nr_reach_distance: N-r ends (re-construction done) when F1 is this close to P [m]. [RECON]
+        nr_pass_clearance, nr_via_reach: when the straight line from F1 to P passes the Line
+            leader's estimate closer than ``nr_pass_clearance`` [m] (two half widths, 0.4 m, plus a
+            margin: with [S0]'s P it passes 0.42 m from F2's centre, so a 0.4 m wide Pioneer's corner
+            meets F2's), F1 first side-steps to Q = P + (F1 - F2)(t_k3), the point beside
+            its own place as P is beside F2, then drives to P; Q counts as reached within
+            ``nr_via_reach`` [m]. [RECON]
+        nr_arrive_gain: on the last leg F1 drives at v_max but at most at P's own speed plus
+            this gain [1/s] times its distance to P, so that it arrives at P instead of
+            overshooting into L (P is 3.5 cm behind L's rear in the Triangle). [RECON]
+        nr_target_eq7: P(t_k3) by Eq. 7 (default) or, False, the design slot relative to the Line
+            leader. [RECON]
         nr_gain_heading: heading gain of Position Approach [1/s]. [RECON]
         nr_timeout: give up N-r (and go to N-f) after this long [s]. [RECON]
         eq9_literal: True: Eq. 9 exactly as printed (base point = the old leader (F2) estimate);
             False: base point = the target P (puts L where it is once F1 reaches P). seed_facts F3
             says implement literally; the literal form is the default.
+
+        eq8_literal: True: theta_p = atan2 from P(t_k3) to L's goal, as printed. False (default):
+            from the point where L is when F1 sits at P (P + d_ref (cos, sin)(theta_f1 + gamma_ref))
+            to L's goal. [S0] says P is drifted "supposing that L moves toward the goal with v0": P
+            should move as L does. The printed bearing instead steers P onto the goal itself, i.e.
+            into the spot where L will stop (P is 0.3 m beside L's path; over the 15 m drift of a
+            late N-r it crosses it). Over [S0]'s 9.4 s the two differ by < 0.1 m.
 
     Keep Command (N-s) [RECON duration]:
         keep_time: how long the last A-mode command is held after leaving A-mode [s].
@@ -196,9 +214,14 @@ class NavigatorConfig:
     nr_clear_time: float = 2.0
     nr_min_line_time: float = 12.0
     nr_reach_distance: float = 0.1
+    nr_pass_clearance: float = 0.5
+    nr_target_eq7: bool = True
+    nr_arrive_gain: float = 0.5
+    nr_via_reach: float = 0.15
     nr_gain_heading: float = 1.5
     nr_timeout: float = 30.0
     eq9_literal: bool = True
+    eq8_literal: bool = False
     # Keep Command
     keep_time: float = 1.0
     # sonar / leader estimate
@@ -259,6 +282,9 @@ class NavigatorConfig:
             "nr_clear_distance",
             "neighbour_radius",
             "nr_reach_distance",
+            "nr_pass_clearance",
+            "nr_via_reach",
+            "nr_arrive_gain",
             "nr_gain_heading",
             "nr_timeout",
             "assign_half_width",

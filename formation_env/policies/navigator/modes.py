@@ -70,6 +70,9 @@ class _Reconstruction:
     target: np.ndarray
     theta_p: float
     start: float
+    drift_left: float = math.inf  # [m] Eq. 8 drift still to go (P stops where L would be at its goal)
+    line_leader: np.ndarray | None = None  # (x, y, theta) Move-Predicted estimate of the Line leader
+    via_offset: np.ndarray | None = None  # [m] Q = P + this: first leg (a side step), None once reached
 
 
 @dataclass
@@ -284,7 +287,7 @@ class FollowerNavigator:
         """P(t_k3): Eq. 7 when the original slot is beside the Line leader ([S0]'s case, either side),
         else the original slot relative to the Line leader's estimate (design position)."""
         rel = -np.asarray(self._line_rel)  # my original slot relative to the Line leader's slot
-        if abs(rel[1]) >= abs(rel[0]):
+        if self.cfg.nr_target_eq7 and abs(rel[1]) >= abs(rel[0]):
             return approach.approach_target(pose, d_f, side=-1.0 if rel[1] < 0 else 1.0)  # Eq. 7
         c, s = math.cos(pose[2]), math.sin(pose[2])
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
@@ -294,13 +297,33 @@ class FollowerNavigator:
         st = self.state
         d_f, _ = self._leader_geometry(pose)
         target = self._reconstruction_target(pose, d_f)  # Eq. 7
-        theta_p = approach.target_heading(target, goal) if goal is not None else float(pose[2])  # Eq. 8
         leader, d_ref, gamma_ref, shape = self.original
+        theta_p = float(pose[2])
+        if goal is not None:  # Eq. 8
+            if cfg.eq8_literal:  # bearing from P to L's goal, as printed
+                theta_p = approach.target_heading(target, goal)
+            else:  # bearing from where L is when F1 sits at P (references along F1's heading) to L's goal
+                theta_p = approach.target_heading(eq9_leader_position(target, theta_p, d_ref, gamma_ref), goal)
+        line_leader = np.array([*self.est.position, self.est.theta])
+        # Eq. 8 assumes L drives to its goal at v0; L stops there, so P stops where L would be at the goal
+        drift_left = math.inf
+        if goal is not None:
+            l_at_p = eq9_leader_position(target, theta_p, d_ref, gamma_ref)
+            drift_left = max(0.0, float(np.dot(np.asarray(goal) - l_at_p, [math.cos(theta_p), math.sin(theta_p)])))
         if st.leader != leader:  # Eq. 9 (nothing to re-assign when the Line leader was the own leader)
             base = self.est.position if cfg.eq9_literal else target
             self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)
         st.leader, st.d_ref, st.gamma_ref, st.shape_code = leader, d_ref, gamma_ref, shape
-        st.reconstruction = _Reconstruction(target=target, theta_p=theta_p, start=t)
+        via = None
+        seg = target - pose[:2]
+        if float(np.hypot(*seg)) > 0:
+            u = seg / float(np.hypot(*seg))
+            off = line_leader[:2] - pose[:2]
+            lateral = abs(float(u[0] * off[1] - u[1] * off[0]))  # Line leader's distance from the segment
+            if lateral < cfg.nr_pass_clearance and 0.0 < float(np.dot(off, u)) < float(np.hypot(*seg)):
+                via = pose[:2] - line_leader[:2]  # Q = P + (F1 - F2): beside F1 as P is beside F2
+        st.reconstruction = _Reconstruction(target=target, theta_p=theta_p, start=t, drift_left=drift_left,
+                                            line_leader=line_leader, via_offset=via)
         st.timers.last_fix = t
         self._request = FormationChange(
             follower=self.agent, leader=leader, distance=d_ref, bearing=gamma_ref, shape_code=shape
@@ -332,6 +355,17 @@ class FollowerNavigator:
                                               cfg.echo_depth)
         leader_raw = np.where(np.isfinite(leader_raw), leader_raw, d_hat - self.along - cfg.echo_depth)
         tracking = self._exclusion_mask(g_hat)
+        rec = st.reconstruction
+        if rec is not None and rec.line_leader is not None:  # in N-r the old Line leader is no obstacle
+            rel = rec.line_leader[:2] - pose[:2]
+            d_o = float(np.hypot(rel[0], rel[1]))
+            g_o = float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2]))
+            raw_o = sonar.predicted_readings(d_o, g_o, self.angles, self.positions, self.half_cone,
+                                             cfg.echo_depth + cfg.shadow_margin)  # its estimate is only predicted
+            near_o = np.isfinite(raw_o) | (np.abs(wrap_angle(self.angles - g_o)) <= cfg.exclude_half_width)
+            raw_o = np.where(np.isfinite(raw_o), raw_o, d_o - self.along - cfg.echo_depth)
+            leader_raw = np.where(near_o & tracking, np.minimum(leader_raw, raw_o), np.where(near_o, raw_o, leader_raw))
+            tracking = tracking | near_o
         detected = avoidance.detect_obstacles(ranges, self.thresholds, tracking, leader_raw, cfg.shadow_margin)
         near = ranges < cfg.nr_clear_distance
         near &= ~tracking | (ranges < leader_raw - cfg.shadow_margin)
@@ -417,8 +451,12 @@ class FollowerNavigator:
             self._start_reconstruction(t, pose, goal)
         if st.reconstruction is not None:
             rec = st.reconstruction
-            if previous_flag == FLAG_NR:
+            if previous_flag == FLAG_NR and rec.drift_left > 0.0:
                 rec.target = approach.drift_target(rec.target, rec.theta_p, cfg.v0, self.dt)  # Eq. 8
+                rec.drift_left -= cfg.v0 * self.dt
+            if rec.line_leader is not None:  # Move Prediction of the old Line leader (Eq. 6)
+                x, y, th = rec.line_leader
+                rec.line_leader = np.array([x + cfg.v0 * self.dt * math.cos(th), y + cfg.v0 * self.dt * math.sin(th), th])
             if cfg.use_move_prediction:
                 self.est.move_predict()
             dist = float(np.hypot(*(rec.target - pose[:2])))
@@ -433,8 +471,22 @@ class FollowerNavigator:
                 st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
             else:
                 st.flag = FLAG_NR
-                v, w = approach.approach_command(pose, rec.target, cfg.v_max, cfg.nr_gain_heading)
-                return v, float(np.clip(w, -cfg.omega_follow_max, cfg.omega_follow_max))
+                aim = rec.target
+                if rec.via_offset is not None:  # side step first: the straight line to P grazes the Line leader
+                    aim = rec.target + rec.via_offset
+                    if float(np.hypot(*(aim - pose[:2]))) <= cfg.nr_via_reach:
+                        rec.via_offset = None
+                        aim = rec.target
+                v, w = approach.approach_command(pose, aim, cfg.v_max, cfg.nr_gain_heading)
+                if rec.via_offset is None:  # arrive at P at its own speed, not at v_max [RECON]
+                    drift = cfg.v0 if rec.drift_left > 0.0 else 0.0
+                    v = min(v, drift + cfg.nr_arrive_gain * float(np.hypot(*(rec.target - pose[:2]))))
+                if rec.line_leader is not None:  # do not close on the Line leader while passing it [RECON]
+                    rel = rec.line_leader[:2] - pose[:2]
+                    c = math.cos(float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2])))
+                    if float(np.hypot(rel[0], rel[1])) < cfg.line_distance + cfg.gate and c > 0.1:
+                        v = min(v, cfg.v0 / c)
+                return v, float(np.clip(w, -cfg.omega_avoid, cfg.omega_avoid))
         return self._follow(t, pose, ranges, fired, goal)
 
     def _follow(
