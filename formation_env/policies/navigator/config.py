@@ -96,8 +96,11 @@ class NavigatorConfig:
         nr_arrive_gain: on the last leg F1 drives at v_max but at most at P's own speed plus
             this gain [1/s] times its distance to P, so that it arrives at P instead of
             overshooting into L (P is 3.5 cm behind L's rear in the Triangle). [RECON]
-        nr_target_eq7: P(t_k3) by Eq. 7 (default) or, False, the design slot relative to the Line
-            leader. [RECON]
+        nr_target_eq7: True: P(t_k3) by Eq. 7 (P d_f1 to the side of F2, mirrored for a follower
+            whose slot is left of its Line leader); False (default): the design slot relative to the
+            Line leader's estimate (for [S0]'s F1: 0.455 m right of and 0.06 m behind F2). Eq. 7's P
+            lies 0.145 m further out and only 3.5 cm behind L's rear corner with the env's 0.44 m
+            Pioneer-2 body; over seeds 0-29 both give the same success rate. [RECON]
         nr_gain_heading: heading gain of Position Approach [1/s]. [RECON]
         nr_timeout: give up N-r (and go to N-f) after this long [s]. [RECON]
         eq9_literal: True: Eq. 9 exactly as printed (base point = the old leader (F2) estimate);
@@ -105,11 +108,11 @@ class NavigatorConfig:
             says implement literally; the literal form is the default.
 
         eq8_literal: True: theta_p = atan2 from P(t_k3) to L's goal, as printed. False (default):
-            from the point where L is when F1 sits at P (P + d_ref (cos, sin)(theta_f1 + gamma_ref))
-            to L's goal. [S0] says P is drifted "supposing that L moves toward the goal with v0": P
-            should move as L does. The printed bearing instead steers P onto the goal itself, i.e.
-            into the spot where L will stop (P is 0.3 m beside L's path; over the 15 m drift of a
-            late N-r it crosses it). Over [S0]'s 9.4 s the two differ by < 0.1 m.
+            from L's place as the design puts it relative to the Line leader's estimate, to L's goal.
+            [S0] drifts P "supposing that L moves toward the goal with v0": P should move as L does.
+            The printed bearing steers P onto the goal itself, the spot where L will stop (P is
+            0.3-0.6 m beside L's path), which over a late N-r brings P onto F2's track. Over [S0]'s
+            9.4 s the two differ by < 0.1 m. Either way P stops drifting once L would be at its goal.
 
     Keep Command (N-s) [RECON duration]:
         keep_time: how long the last A-mode command is held after leaving A-mode [s].
@@ -215,7 +218,7 @@ class NavigatorConfig:
     nr_min_line_time: float = 12.0
     nr_reach_distance: float = 0.1
     nr_pass_clearance: float = 0.5
-    nr_target_eq7: bool = True
+    nr_target_eq7: bool = False
     nr_arrive_gain: float = 0.5
     nr_via_reach: float = 0.15
     nr_gain_heading: float = 1.5

@@ -292,6 +292,17 @@ class FollowerNavigator:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
 
+    def _design_leader(self, pose: np.ndarray) -> np.ndarray:
+        """Where the design puts the original leader: the Line leader's estimate + the slot offset
+        between them (rotated by the follower's heading) [m]."""
+        own = self.original[0]
+        line = self.state.leader
+        if own not in self.slots or line not in self.slots:
+            return self.est.position.copy()
+        rel = np.asarray(self.slots[own]) - np.asarray(self.slots[line])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
     def _start_reconstruction(self, t: float, pose: np.ndarray, goal: np.ndarray | None) -> None:
         cfg = self.cfg
         st = self.state
@@ -302,14 +313,14 @@ class FollowerNavigator:
         if goal is not None:  # Eq. 8
             if cfg.eq8_literal:  # bearing from P to L's goal, as printed
                 theta_p = approach.target_heading(target, goal)
-            else:  # bearing from where L is when F1 sits at P (references along F1's heading) to L's goal
-                theta_p = approach.target_heading(eq9_leader_position(target, theta_p, d_ref, gamma_ref), goal)
+            else:  # L's bearing to its goal from where the design puts L relative to the Line leader
+                theta_p = approach.target_heading(self._design_leader(pose), goal)
         line_leader = np.array([*self.est.position, self.est.theta])
         # Eq. 8 assumes L drives to its goal at v0; L stops there, so P stops where L would be at the goal
         drift_left = math.inf
         if goal is not None:
-            l_at_p = eq9_leader_position(target, theta_p, d_ref, gamma_ref)
-            drift_left = max(0.0, float(np.dot(np.asarray(goal) - l_at_p, [math.cos(theta_p), math.sin(theta_p)])))
+            drift_left = max(0.0, float(np.dot(np.asarray(goal) - self._design_leader(pose),
+                                               [math.cos(theta_p), math.sin(theta_p)])))
         if st.leader != leader:  # Eq. 9 (nothing to re-assign when the Line leader was the own leader)
             base = self.est.position if cfg.eq9_literal else target
             self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)
