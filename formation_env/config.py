@@ -206,6 +206,12 @@ class ProceduralConfig:
         goal_distance: (min, max) distance from the leader's start to the goal [m].
         clearance: minimum free distance between robots, obstacles and walls at the start [m].
         max_tries: rejection-sampling budget; an infeasible request raises ScenarioError.
+        large_obstacle: instead of the above, keep the scenario's starts and goal and place ONE
+            large obstacle per world (``fujimori2018_large_obstacle_random``): an ellipse, circle
+            or rectangle ``large_size`` [m] across (each axis), any orientation, its centre
+            ``large_x`` [m] ahead of the leader's start, across the straight path of a robot chosen
+            uniformly (the leader or a follower), on either side of it: the path crosses it at a
+            uniform fraction of its half width.
     """
 
     n_obstacles: int = 3
@@ -213,6 +219,9 @@ class ProceduralConfig:
     goal_distance: tuple[float, float] = field(default=(3.0, 6.0), metadata=LENGTH)
     clearance: float = field(default=0.1, metadata=LENGTH)
     max_tries: int = 200
+    large_obstacle: bool = False
+    large_size: tuple[float, float] = field(default=(0.8, 2.0), metadata=LENGTH)
+    large_x: tuple[float, float] = field(default=(2.0, 4.0), metadata=LENGTH)
 
 
 @dataclass(frozen=True)
@@ -455,7 +464,7 @@ def _validate(cfg: ScenarioConfig) -> None:
             raise ConfigError(
                 f"scenario.procedural needs n_obstacles >= 0 and max_tries >= 1, got {p.n_obstacles}, {p.max_tries}"
             )
-        for name in ("obstacle_radius", "goal_distance"):
+        for name in ("obstacle_radius", "goal_distance", "large_size", "large_x"):
             lo, hi = getattr(p, name)
             if not 0 < lo <= hi:
                 raise ConfigError(f"scenario.procedural.{name} must satisfy 0 < min <= max, got {[lo, hi]}")

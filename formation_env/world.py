@@ -490,6 +490,119 @@ def _sample_procedural(
     return poses, scene, goals
 
 
+_PARKED = 1.0e3  # [m] unused shape slots of a large-obstacle world sit this far outside the arena
+
+
+def _sample_large_obstacle(
+    params: WorldParams, rng: np.random.Generator, batch: int
+) -> tuple[np.ndarray, geometry.Scene, np.ndarray]:
+    """One large obstacle per world across a robot's path (``procedural.large_obstacle``).
+
+    The starts and the goal are the scenario's. Per world: shape (ellipse, circle, rectangle)
+    uniform; its two extents uniform in ``large_size`` [m] (a circle uses the first); orientation
+    uniform in [0, pi); centre ``large_x`` ahead along the leader's start heading; a robot k chosen
+    uniformly, a side s = +-1 and u uniform in [0, 1): the centre sits s * u * (half width across the
+    path) beside robot k's straight path, so that path crosses it. Each world keeps one slot per
+    shape kind; the two unused ones are tiny and parked far outside the walled arena. Rejected
+    (and redrawn) when it overlaps a start or covers the goal, like ``_sample_procedural``.
+    """
+    p = params.config.procedural
+    base = params.base_scene
+    start = params.start_pose
+    goal_one = params.goal
+    lead = start[0]
+    c0, s0 = float(np.cos(lead[2])), float(np.sin(lead[2]))
+    n = params.n_robots
+    ellipses = np.zeros((batch, 1, 5))
+    circles = np.zeros((batch, 1, 3))
+    polygons = np.zeros((batch, 1, 4, 2))
+    todo = np.ones(batch, dtype=bool)
+    margin = p.clearance
+    for _ in range(p.max_tries):
+        k = int(todo.sum())
+        if k == 0:
+            break
+        u = rng.random((batch, 7))[todo]
+        kind = np.minimum((u[:, 0] * 3).astype(np.int64), 2)  # 0 ellipse, 1 circle, 2 rectangle
+        lo, hi = p.large_size
+        ext = np.stack([lo + (hi - lo) * u[:, 1], lo + (hi - lo) * u[:, 2]], -1)
+        ext[kind == 1, 1] = ext[kind == 1, 0]
+        ang = np.pi * u[:, 3]
+        robot = np.minimum((u[:, 4] * n).astype(np.int64), n - 1)
+        side = np.where(u[:, 5] < 0.5, -1.0, 1.0)
+        xlo, xhi = p.large_x
+        along = xlo + (xhi - xlo) * u[:, 6]
+        # half width of the shape across the path direction (the leader's heading)
+        ca, sa = np.cos(ang - lead[2]), np.sin(ang - lead[2])
+        half = 0.5 * ext
+        across = np.where(
+            kind == 2,
+            np.abs(sa) * half[:, 0] + np.abs(ca) * half[:, 1],
+            np.sqrt((sa * half[:, 0]) ** 2 + (ca * half[:, 1]) ** 2),
+        )
+        frac = rng.random(batch)[todo]
+        lateral_robot = -(start[robot, 0] - lead[0]) * s0 + (start[robot, 1] - lead[1]) * c0
+        lateral = lateral_robot + side * frac * across
+        cx = lead[0] + along * c0 - lateral * s0
+        cy = lead[1] + along * s0 + lateral * c0
+        ell = np.tile(np.array([_PARKED, _PARKED, 1e-3, 1e-3, 0.0]), (k, 1))
+        cir = np.tile(np.array([_PARKED, -_PARKED, 0.0]), (k, 1))
+        sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 1e-3
+        pol = np.tile(sq + np.array([-_PARKED, _PARKED]), (k, 1, 1))
+        is_e, is_c, is_r = kind == 0, kind == 1, kind == 2
+        ell[is_e] = np.stack([cx, cy, half[:, 0], half[:, 1], ang], -1)[is_e]
+        cir[is_c] = np.stack([cx, cy, half[:, 0]], -1)[is_c]
+        ca2, sa2 = np.cos(ang), np.sin(ang)
+        local = sq[None] * 1e3 * half[:, None, :]  # CCW unit square scaled to the half extents
+        rect = np.stack(
+            [cx[:, None] + local[..., 0] * ca2[:, None] - local[..., 1] * sa2[:, None],
+             cy[:, None] + local[..., 0] * sa2[:, None] + local[..., 1] * ca2[:, None]], -1
+        )
+        pol[is_r] = rect[is_r]
+        scene = geometry.Scene(
+            circles=np.concatenate([np.repeat(base.circles, k, 0), cir[:, None]], 1),
+            ellipses=np.concatenate([np.repeat(base.ellipses, k, 0), ell[:, None]], 1),
+            polygons=_with_polygon(base.polygons, k, pol),
+            segments=np.repeat(base.segments, k, 0),
+        )
+        grown = geometry.Scene(
+            circles=scene.circles + np.array([0.0, 0.0, margin]),
+            ellipses=scene.ellipses + np.array([0.0, 0.0, margin, margin, 0.0]),
+            polygons=scene.polygons,
+            segments=scene.segments,
+        )
+        cand = np.repeat(start[None], k, 0)
+        goals = np.repeat(goal_one[None], k, 0)
+        viol = start_violations(params, cand, grown, goals)
+        ok = np.ones(k, dtype=bool) if viol is None else ~viol[1]
+        idx = np.flatnonzero(todo)[ok]
+        ellipses[idx], circles[idx], polygons[idx] = ell[ok][:, None], cir[ok][:, None], pol[ok][:, None]
+        todo[idx] = False
+    if todo.any():
+        raise ScenarioError(
+            f"procedural scenario '{params.config.name}': no feasible large-obstacle world in "
+            f"procedural.max_tries={p.max_tries} tries for {int(todo.sum())} of {batch} worlds; "
+            "reduce procedural.large_size or move procedural.large_x away from the starts and the goal"
+        )
+    scene = geometry.Scene(
+        circles=np.concatenate([np.repeat(base.circles, batch, 0), circles], 1),
+        ellipses=np.concatenate([np.repeat(base.ellipses, batch, 0), ellipses], 1),
+        polygons=_with_polygon(base.polygons, batch, polygons[:, 0]),
+        segments=np.repeat(base.segments, batch, 0),
+    )
+    return np.repeat(start[None], batch, 0), scene, np.repeat(goal_one[None], batch, 0)
+
+
+def _with_polygon(base: np.ndarray, batch: int, quads: np.ndarray) -> np.ndarray:
+    """The base scene's polygons (1, Kp, V, 2) tiled to ``batch`` plus one quad (batch, 4, 2) each,
+    padded to a common vertex count by repeating the last vertex."""
+    if base.shape[1] == 0:
+        return quads[:, None]
+    v = max(base.shape[2], 4)
+    pad = lambda a: np.concatenate([a, np.repeat(a[..., -1:, :], v - a.shape[-2], -2)], -2)  # noqa: E731
+    return np.concatenate([np.repeat(pad(base), batch, 0), pad(quads)[:, None]], 1)
+
+
 def _jittered_starts(params: WorldParams, rng: np.random.Generator, batch: int) -> np.ndarray:
     jit = params.config.start_jitter
     poses = np.repeat(params.start_pose[None], batch, 0)
@@ -517,7 +630,9 @@ def _jittered_starts(params: WorldParams, rng: np.random.Generator, batch: int) 
 
 def reset_world(params: WorldParams, rng: np.random.Generator, batch: int = 1) -> WorldState:
     """Sample the initial state of ``batch`` worlds (every draw from ``rng``)."""
-    if params.config.procedural is not None:
+    if params.config.procedural is not None and params.config.procedural.large_obstacle:
+        pose, scene, goal = _sample_large_obstacle(params, rng, batch)
+    elif params.config.procedural is not None:
         pose, scene, goal = _sample_procedural(params, rng, batch)
     else:
         pose = _jittered_starts(params, rng, batch)

@@ -172,6 +172,10 @@ def test_every_action_is_finite_and_inside_the_action_space(angles: np.ndarray) 
             pol.reset(make_packet(agent=agent, angles_deg=angles, gamma_ref_deg=g), rng)
             leader = NavigatorLeaderPolicy()
             leader.reset(make_packet(agent="leader_0", angles_deg=angles, leader=None), rng)
+            raw: list[tuple[float, float]] = []  # the physical commands before normalise_command
+            for core in (pol.core, leader.core):
+                step = core.step
+                core.step = lambda pkt, _step=step: raw.append(_step(pkt)) or raw[-1]  # type: ignore[method-assign]
             pose = np.zeros(3)
             for k in range(400):
                 ranges = rng.uniform(0.1, 3.5, n) if k % 3 else np.full(n, 3.5)
@@ -193,6 +197,7 @@ def test_every_action_is_finite_and_inside_the_action_space(angles: np.ndarray) 
                     assert np.all(np.isfinite(act)) and np.all(np.abs(act) <= 1.0)
                     st = p.status()
                     assert isinstance(st["mode_flag"], int)
+            assert len(raw) == 800 and np.all(np.isfinite(np.asarray(raw)))
 
 
 def test_leader_decelerates_in_f_mode_and_stops_at_goal() -> None:

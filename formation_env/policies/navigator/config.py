@@ -97,10 +97,11 @@ class NavigatorConfig:
             this gain [1/s] times its distance to P, so that it arrives at P instead of
             overshooting into L (P is 3.5 cm behind L's rear in the Triangle). [RECON]
         nr_target_eq7: True: P(t_k3) by Eq. 7 (P d_f1 to the side of F2, mirrored for a follower
-            whose slot is left of its Line leader); False (default): the design slot relative to the
-            Line leader's estimate (for [S0]'s F1: 0.455 m right of and 0.06 m behind F2). Eq. 7's P
-            lies 0.145 m further out and only 3.5 cm behind L's rear corner with the env's 0.44 m
-            Pioneer-2 body; over seeds 0-29 both give the same success rate. [RECON]
+            whose slot is left of its Line leader). False (default): P keeps Eq. 7's lateral
+            distance d_f1 from the Line leader but the design's longitudinal offset (for [S0]'s F1:
+            0.06 m behind F2). With the env's 0.44 m Pioneer-2 body Eq. 7's P is only 3.5 cm behind
+            L's rear corner, and the design slot itself is only 5.5 cm beside F2 (less than the
+            dead-reckoning drift of the N-r manoeuvre); N-f then closes the remaining 0.145 m. [RECON]
         nr_gain_heading: heading gain of Position Approach [1/s]. [RECON]
         nr_timeout: give up N-r (and go to N-f) after this long [s]. [RECON]
         eq9_literal: True: Eq. 9 exactly as printed (base point = the old leader (F2) estimate);

@@ -41,6 +41,29 @@ def mean_ci(values: Iterable[float], z: float = 1.959964) -> tuple[float, float,
     return float(x.mean()), half, int(x.size)
 
 
+def scenario_variant(name: str = "fujimori2018_large_obstacle", n_followers: int | None = None,
+                     mirror: bool = False) -> dict[str, Any]:
+    """A packaged Fujimori scenario as a mapping, with ``n_followers`` (1 to 4, Fujimori wedge) and/or
+    its obstacles mirrored about L's path (y -> -y: the obstacle then blocks F2 instead of F1)."""
+    import dataclasses
+
+    from formation_env.config import load_scenario
+
+    cfg = load_scenario(name)
+    data = dataclasses.asdict(cfg)
+    if n_followers is not None:
+        one = data["robots"]["followers"][0]
+        data["robots"]["followers"] = [dict(one) for _ in range(n_followers)]
+        data["name"] = f"{cfg.name}_{n_followers}f"
+    if mirror:
+        for ob in data["obstacles"]:
+            ob["center"] = [ob["center"][0], -ob["center"][1]]
+            if ob.get("angle_deg") is not None:
+                ob["angle_deg"] = -ob["angle_deg"]
+        data["name"] = f"{data['name']}_mirrored"
+    return data
+
+
 @dataclass
 class Outcome:
     """Verdict on one episode: ``success`` and, if it failed, the first cause (a short text)."""
@@ -148,6 +171,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--noise-scale", type=float, default=None)
     ap.add_argument("--policy", default="navigator")
     ap.add_argument("--set", nargs="*", default=[], help="NavigatorConfig overrides k=v (followers and leader)")
+    ap.add_argument("--followers", type=int, default=None, help="1 to 4 followers (Fujimori wedge)")
+    ap.add_argument("--mirror", action="store_true", help="mirror the obstacles about L's path")
     ap.add_argument("--progress", action="store_true")
     args = ap.parse_args(argv)
     if "-" in args.seeds:
@@ -163,7 +188,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.noise_scale is not None:
         overrides["noise_scale"] = args.noise_scale
     pp = {args.policy: params, "navigator-leader": params} if params else None
-    result = sweep(args.scenario, seeds, label=f"{args.scenario} {args.policy} {args.set}", follower_policy=args.policy,
+    scenario: Any = args.scenario
+    if args.followers is not None or args.mirror:
+        scenario = scenario_variant(args.scenario, args.followers, args.mirror)
+    result = sweep(scenario, seeds, label=f"{args.scenario} f={args.followers} mirror={args.mirror} noise={args.noise_scale} {args.policy} {args.set}", follower_policy=args.policy,
                    policy_params=pp, progress=args.progress, **overrides)
     print(result.summary())
     for s, o in zip(result.seeds, result.outcomes):

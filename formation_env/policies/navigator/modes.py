@@ -289,6 +289,8 @@ class FollowerNavigator:
         rel = -np.asarray(self._line_rel)  # my original slot relative to the Line leader's slot
         if self.cfg.nr_target_eq7 and abs(rel[1]) >= abs(rel[0]):
             return approach.approach_target(pose, d_f, side=-1.0 if rel[1] < 0 else 1.0)  # Eq. 7
+        if abs(rel[1]) >= abs(rel[0]):  # beside the Line leader: Eq. 7's lateral distance d_f1, the design's
+            rel = np.array([rel[0], math.copysign(max(abs(rel[1]), d_f), rel[1])])  # longitudinal offset
         c, s = math.cos(pose[2]), math.sin(pose[2])
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
 
@@ -462,12 +464,15 @@ class FollowerNavigator:
             self._start_reconstruction(t, pose, goal)
         if st.reconstruction is not None:
             rec = st.reconstruction
-            if previous_flag == FLAG_NR and rec.drift_left > 0.0:
-                rec.target = approach.drift_target(rec.target, rec.theta_p, cfg.v0, self.dt)  # Eq. 8
-                rec.drift_left -= cfg.v0 * self.dt
+            # L (and with it P and the old Line leader) slows down in F-mode and stops at its goal
+            v_drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
+            if previous_flag == FLAG_NR and v_drift > 0.0:
+                rec.target = approach.drift_target(rec.target, rec.theta_p, v_drift, self.dt)  # Eq. 8
+            rec.drift_left -= v_drift * self.dt
             if rec.line_leader is not None:  # Move Prediction of the old Line leader (Eq. 6)
                 x, y, th = rec.line_leader
-                rec.line_leader = np.array([x + cfg.v0 * self.dt * math.cos(th), y + cfg.v0 * self.dt * math.sin(th), th])
+                rec.line_leader = np.array([x + v_drift * self.dt * math.cos(th), y + v_drift * self.dt * math.sin(th),
+                                            th])
             if cfg.use_move_prediction:
                 self.est.move_predict()
             dist = float(np.hypot(*(rec.target - pose[:2])))
@@ -490,7 +495,7 @@ class FollowerNavigator:
                         aim = rec.target
                 v, w = approach.approach_command(pose, aim, cfg.v_max, cfg.nr_gain_heading)
                 if rec.via_offset is None:  # arrive at P at its own speed, not at v_max [RECON]
-                    drift = cfg.v0 if rec.drift_left > 0.0 else 0.0
+                    drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
                     v = min(v, drift + cfg.nr_arrive_gain * float(np.hypot(*(rec.target - pose[:2]))))
                 if rec.line_leader is not None:  # do not close on the Line leader while passing it [RECON]
                     rel = rec.line_leader[:2] - pose[:2]
