@@ -1,7 +1,10 @@
 """Reproduce the experiment of Fujimori et al. (2018), Figs. 6-10, on ``fujimori2018_large_obstacle``.
 
-Runs the leader (``navigator-leader``) and both followers (``navigator``) once, then writes to
-``--out`` (default ``outputs/fujimori2018``):
+Runs the leader (``navigator-leader``) and both followers (``navigator``) over ``--seeds`` seeds
+(default 30): the success rate (Wilson 95 % interval) and the event times (mean +- 95 % interval
+over the seeds where the event happens) next to the paper's. The figures are drawn for a typical
+seed: a successful one whose Form Change time is nearest the median of the successful seeds (or
+``--seed``). Writes to ``--out`` (default ``outputs/fujimori2018``):
 
 * ``fig6_traces.png``: x-y traces of L, F1, F2 (solid) and each follower's estimated leader
   (dashed), with markers at Form Change (*), N-r start (triangles; the cyan ones are F1's leader
@@ -10,10 +13,11 @@ Runs the leader (``navigator-leader``) and both followers (``navigator``) once, 
 * ``fig8_modes.png``: mode flag (Table II) and formation shape code of F1 and F2 over time;
 * ``fig9_d_f1.png`` / ``fig10_gamma_f1.png``: d_f1 and gamma_f1 from Eq. 3 (sonar), from F1's
   leader estimate, and the true values from the logged true poses (relative to F1's current leader);
-* ``events.csv`` / ``events.md``: our event times next to the paper's (17.2 s, 40.0 s, 49.4 s);
+* ``events.csv`` (per seed) / ``events.md``: success rate, our event times next to the paper's
+  (17.2 s, 40.0 s, 49.4 s);
 * ``metrics.json``: the episode summary.
 
-Usage: ``python baselines/reproduce_fujimori2018.py [--out DIR] [--seed N] [--previous]``.
+Usage: ``python baselines/reproduce_fujimori2018.py [--seeds 30] [--out DIR] [--seed N] [--previous]``.
 """
 
 from __future__ import annotations
@@ -224,40 +228,74 @@ def make_figures(result: Any, out: Path, cfg: Any) -> dict[str, float | None]:
     return events
 
 
-def event_table(events: dict[str, float | None]) -> str:
-    """Markdown table: our event times next to the paper's."""
-    lines = ["| event (F1) | paper [s] | ours [s] |", "|---|---|---|"]
+def event_table(events: dict[str, float | None], stats: dict[str, tuple[float, float, int]] | None = None) -> str:
+    """Markdown table: our event times (the plotted seed, and mean +- 95 % CI over seeds) next to the paper's."""
+    lines = ["| event (F1) | paper [s] | plotted seed [s] | mean +- 95 % CI over seeds [s] (n) |",
+             "|---|---|---|---|"]
     for name, paper in PAPER_EVENTS.items():
         ours = events.get(name)
-        lines.append(f"| {name} | {paper:.1f} | {'-' if ours is None else f'{ours:.1f}'} |")
+        cell = "-"
+        if stats is not None and stats[name][2] > 0:
+            mean, half, n = stats[name]
+            cell = f"{mean:.1f} +- {half:.1f} ({n})"
+        lines.append(f"| {name} | {paper:.1f} | {'-' if ours is None else f'{ours:.1f}'} | {cell} |")
     return "\n".join(lines)
 
 
+def typical_seed(results: dict[int, Any], outcomes: dict[int, Any]) -> int:
+    """The successful seed whose Form Change time is closest to the median over successful seeds
+    (ties: the lower seed); the first seed when none succeeded."""
+    ok = [s for s, o in outcomes.items() if o.success and "Form Change" in o.events]
+    if not ok:
+        return min(results)
+    med = float(np.median([outcomes[s].events["Form Change"] for s in ok]))
+    return min(ok, key=lambda s: (abs(outcomes[s].events["Form Change"] - med), s))
+
+
 def main(argv: list[str] | None = None) -> int:
+    from formation_env.policies.navigator.evaluation import judge, mean_ci, wilson_interval
+    from formation_env.progress import Progress
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="outputs/fujimori2018", help="output directory")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, default=30, help="episodes (seeds 0..N-1) for the rates and event times")
+    parser.add_argument("--seed", type=int, default=None, help="plot this seed instead of the typical one")
     parser.add_argument("--previous", action="store_true", help="run the previous algorithm (Fig. 3)")
+    parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    if args.seeds < 1:
+        raise SystemExit(f"--seeds = {args.seeds}: must be >= 1")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = run(seed=args.seed, previous=args.previous)
+    results: dict[int, Any] = {}
+    outcomes: dict[int, Any] = {}
+    with Progress(args.seeds, enabled=not args.no_progress, desc="reproduce", unit="episode") as bar:
+        for s in range(args.seeds):
+            results[s] = run(seed=s, previous=args.previous)
+            outcomes[s] = judge(results[s])
+            bar.update(f"seed {s}")
+    wins = sum(o.success for o in outcomes.values())
+    lo, hi = wilson_interval(wins, args.seeds)
+    stats = {name: mean_ci(o.events.get(name, math.nan) for o in outcomes.values()) for name in PAPER_EVENTS}
+    seed = args.seed if args.seed is not None else typical_seed(results, outcomes)
+    result = results[seed] if seed in results else run(seed=seed, previous=args.previous)
     cfg = formation_env.load_scenario(SCENARIO)
     events = make_figures(result, out, cfg)
     with open(out / "events.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["event", "paper_s", "ours_s"])
-        for name, paper in PAPER_EVENTS.items():
-            writer.writerow([name, paper, "" if events[name] is None else f"{events[name]:.1f}"])
-    table = event_table(events)
-    (out / "events.md").write_text(table + "\n")
+        writer.writerow(["seed", "success", "cause", *PAPER_EVENTS])
+        for s, o in outcomes.items():
+            writer.writerow([s, o.success, o.cause, *(o.events.get(n, "") for n in PAPER_EVENTS)])
+    table = event_table(events, stats)
+    head = (f"success {wins}/{args.seeds} = {100 * wins / args.seeds:.0f} % (Wilson 95 % CI "
+            f"{100 * lo:.0f}-{100 * hi:.0f} %); figures: seed {seed} "
+            f"({'typical: successful, Form Change nearest the median' if args.seed is None else 'chosen'})")
+    (out / "events.md").write_text(head + "\n\n" + table + "\n")
     summary = {k: v for k, v in result.metrics.items() if not k.endswith("matrix")}
     with open(out / "metrics.json", "w") as fh:
         json.dump(summary, fh, indent=2, default=float)
+    print(head)
     print(table)
-    keys = ("collisions", "robot_collisions", "obstacle_collisions", "min_clearance", "goal_reached",
-            "time_to_goal", "episode_time", "mde", "max")
-    print({k: summary.get(k) for k in keys})
     print(f"figures written to {out}/")
     return 0
 

@@ -24,7 +24,9 @@ SHAPE_CODES = {"fujimori_triangle": 73, "fujimori_line": 71}
 # Fujimori Triangle (code 73) and its wedge extension: (leader index, d_ref [m], gamma_ref [deg]) per
 # follower. F1, F2 are [S0]'s Triangle; F3 / F4 (ours) repeat F1's / F2's reference behind F1 / F2,
 # so every added robot sits in the same relative slot as the robot in front of it.
-FUJIMORI_WEDGE: tuple[tuple[int, float, float], ...] = ((0, 0.6, 15.0), (0, 0.6, -30.0), (1, 0.6, 15.0), (2, 0.6, -30.0))
+FUJIMORI_WEDGE: tuple[tuple[int, float, float], ...] = (
+    (0, 0.6, 15.0), (0, 0.6, -30.0), (1, 0.6, 15.0), (2, 0.6, -30.0)
+)
 
 _RECKER6 = [(1.0, -1.5), (1.0, 1.5), (-2.5, 1.5), (-2.5, -1.5), (-1.5, 0.0)]
 _RECKER4 = [(0.0, -2.0), (-2.0, 0.0), (-2.0, -2.0)]

@@ -175,7 +175,7 @@ def test_every_action_is_finite_and_inside_the_action_space(angles: np.ndarray) 
             raw: list[tuple[float, float]] = []  # the physical commands before normalise_command
             for core in (pol.core, leader.core):
                 step = core.step
-                core.step = lambda pkt, _step=step: raw.append(_step(pkt)) or raw[-1]  # type: ignore[method-assign]
+                core.step = lambda pkt, _step=step, _raw=raw: _raw.append(_step(pkt)) or _raw[-1]  # type: ignore
             pose = np.zeros(3)
             for k in range(400):
                 ranges = rng.uniform(0.1, 3.5, n) if k % 3 else np.full(n, 3.5)

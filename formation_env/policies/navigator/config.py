@@ -14,7 +14,7 @@ rationale. Units: metres, radians, seconds (angles in radians even where the com
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from formation_env.errors import ConfigError
@@ -62,6 +62,8 @@ class NavigatorConfig:
         use_form_change: Form Change (+ Wait) at A-mode entry and N-r re-construction. [S0 Fig. 5]
         use_sonar_prediction: shift the tracking set n_l..n_u by the heading change (Eqs. 4-5).
         use_move_prediction: predict the leader by Eq. 6 outside N-f (else the estimate is frozen).
+        use_position_approach: N-r drives to P (Eqs. 7-8); off (ablation), N-r only switches the
+            leader and references back (Eq. 9) and N-f's SMI alone re-forms the Triangle.
 
     Formation speeds [S0 Sec. IV]:
         v0: normal formation speed [m/s] (100 mm/s).
@@ -201,6 +203,7 @@ class NavigatorConfig:
     use_form_change: bool = True
     use_sonar_prediction: bool = True
     use_move_prediction: bool = True
+    use_position_approach: bool = True
     # speeds
     v0: float = 0.1
     v_max: float = 0.2
@@ -368,7 +371,9 @@ class NavigatorConfig:
                 )
             for agent, xy in self.formation_slots.items():
                 if len(tuple(xy)) != 2 or not all(math.isfinite(float(c)) for c in xy):
-                    raise ConfigError(f"NavigatorConfig.formation_slots[{agent!r}] = {xy!r}: must be two finite numbers")
+                    raise ConfigError(
+                        f"NavigatorConfig.formation_slots[{agent!r}] = {xy!r}: must be two finite numbers"
+                    )
 
     def slots(self) -> dict[str, tuple[float, float]]:
         """The formation design used by Form Change (``formation_slots`` or the Fujimori wedge)."""

@@ -191,7 +191,8 @@ def main(argv: list[str] | None = None) -> None:
     scenario: Any = args.scenario
     if args.followers is not None or args.mirror:
         scenario = scenario_variant(args.scenario, args.followers, args.mirror)
-    result = sweep(scenario, seeds, label=f"{args.scenario} f={args.followers} mirror={args.mirror} noise={args.noise_scale} {args.policy} {args.set}", follower_policy=args.policy,
+    result = sweep(scenario, seeds, label=(f"{args.scenario} f={args.followers} mirror={args.mirror} "
+                          f"noise={args.noise_scale} {args.policy} {args.set}"), follower_policy=args.policy,
                    policy_params=pp, progress=args.progress, **overrides)
     print(result.summary())
     for s, o in zip(result.seeds, result.outcomes):

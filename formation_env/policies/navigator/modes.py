@@ -462,6 +462,9 @@ class FollowerNavigator:
             and not self._reconstructed
         ):
             self._start_reconstruction(t, pose, goal)
+            if not cfg.use_position_approach:  # ablation: no drive to P, N-f re-forms the shape
+                st.reconstruction = None
+                self._reconstructed = True
         if st.reconstruction is not None:
             rec = st.reconstruction
             # L (and with it P and the old Line leader) slows down in F-mode and stops at its goal
