@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from formation_env.policies.navigator.evaluation import Sweep, sweep, wilson_interval  # noqa: E402
+from formation_env.policies.navigator.evaluation import Sweep, cause_kind, sweep, wilson_interval  # noqa: E402
 
 SCENARIO = "fujimori2018_large_obstacle_random"
 # arm -> (follower policy, NavigatorConfig overrides)
@@ -56,7 +56,7 @@ def table(results: dict[str, Sweep]) -> str:
     for arm, res in results.items():
         n = len(res.outcomes)
         lo, hi = wilson_interval(res.successes, n)
-        causes = Counter(o.cause.split(" at ")[0].split(" (")[0] for o in res.outcomes if not o.success)
+        causes = Counter(cause_kind(o.cause) for o in res.outcomes if not o.success)
         text = ", ".join(f"{c} x{k}" for c, k in causes.most_common(3)) or "-"
         rate = f"{100 * res.rate:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
         lines.append(f"| {arm} | {res.successes}/{n} | {rate} | {text} |")

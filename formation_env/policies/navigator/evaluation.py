@@ -109,6 +109,13 @@ def judge(result: Any, pair_tolerance: float = PAIR_TOLERANCE) -> Outcome:
     return Outcome(True, "", final, events)
 
 
+def cause_kind(cause: str) -> str:
+    """A failure cause without its time and numbers (for counting)."""
+    if cause.startswith("final pair error"):
+        return f"final pair error > {PAIR_TOLERANCE} m"
+    return cause.split(" at ")[0].split(" (")[0]
+
+
 @dataclass
 class Sweep:
     """Outcomes of many episodes of one setting."""
@@ -129,7 +136,7 @@ class Sweep:
         """One line: rate, Wilson interval, failure causes (grouped by kind and agent)."""
         n = len(self.outcomes)
         lo, hi = wilson_interval(self.successes, n)
-        causes = Counter(o.cause.split(" at ")[0].split(" (")[0] for o in self.outcomes if not o.success)
+        causes = Counter(cause_kind(o.cause) for o in self.outcomes if not o.success)
         failed = [s for s, o in zip(self.seeds, self.outcomes) if not o.success]
         text = f"{self.label}: {self.successes}/{n} = {100 * self.rate:.0f} % (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %)"
         if causes:
