@@ -115,7 +115,7 @@ def test_form_change_swaps_leader_references_and_waits() -> None:
 
 def test_reconstruction_requests_the_original_formation_and_finishes_at_p() -> None:
     cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0,
-                          calibration_time=0.0)
+                          calibration_time=0.0, nr_target_eq7=True, eq8_literal=True)
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(), RNG)
     pol.act(make_packet(time=0.1, ranges=_front_right_obstacle()))
@@ -286,3 +286,25 @@ def test_start_calibration_takes_what_is_seen_in_the_first_second_for_the_format
     r2[5] = 0.15 - pol.config.calibration_margin - 0.01  # later and clearly closer than at the start
     pol.act(make_packet(time=1.5, ranges=r2))
     assert pol.status()["mode_flag"] != FLAG_NF and pol.formation_request() is not None
+
+
+def test_default_reconstruction_target_keeps_eq7_lateral_distance_and_stops_drifting_at_the_goal() -> None:
+    cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0, calibration_time=0.0)
+    pol = NavigatorPolicy(cfg)
+    pol.reset(make_packet(), RNG)
+    pol.act(make_packet(time=0.1, ranges=_front_right_obstacle()))
+    t, prev = 0.1, pol.status()
+    while pol.status()["mode_flag"] != FLAG_NR and t < 4.5:
+        prev = pol.status()
+        t += 0.1
+        pol.act(make_packet(time=t))
+    st = pol.status()
+    assert st["mode_flag"] == FLAG_NR
+    f2 = np.array([prev["leader_est_x"], prev["leader_est_y"]])
+    d_f = prev["d_est"]
+    back = 0.6 * math.cos(math.radians(15)) - 0.6 * math.cos(math.radians(30))  # F1 slot 0.06 m behind F2's
+    # P(t_k3): the design's longitudinal offset, Eq. 7's lateral distance d_f1 (F1 at the origin, heading 0)
+    np.testing.assert_allclose([st["target_x"], st["target_y"]], f2 + np.array([-back, -d_f]), atol=1e-9)
+    # P drifts with L towards the goal (6, 0) and stops where L would be there (far away here: it moves)
+    pol.act(make_packet(time=t + 0.1))
+    assert pol.status()["target_x"] > st["target_x"]

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.kinematics import wrap_angle
-from formation_env.policies.navigator import approach, avoidance, sonar
+from formation_env.policies.navigator import approach, avoidance, roles, sonar
 from formation_env.policies.navigator.config import (
     A_FLAGS,
     FLAG_BACK,
@@ -209,48 +209,17 @@ class FollowerNavigator:
             and self.agent in self.slots
         )
 
-    def _free_side(self) -> float:
-        """+1 (left) or -1 (right): the side away from the detections (the freer side on a tie)."""
-        det = self._detected
-        if det.any():
-            mean = float(np.mean(self.angles[det]))
-            if abs(mean) > 1e-6:
-                return -1.0 if mean > 0 else 1.0
-        left = float(np.max(self._ranges[self.groups.left])) if self.groups.left.any() else 0.0
-        right = float(np.max(self._ranges[self.groups.right])) if self.groups.right.any() else 0.0
-        return 1.0 if left >= right else -1.0
-
-    def _sees(self, rel: np.ndarray) -> bool:
-        """Whether a sonar sees a robot at ``rel`` (own body frame) [m]: a reading at that range."""
-        d = float(np.hypot(rel[0], rel[1]))
-        bearing = math.atan2(rel[1], rel[0])
-        h = self.half_cone + math.atan2(self.cfg.visibility_radius, max(d, 0.1))
-        near = np.abs(wrap_angle(self.angles - bearing)) <= h
-        centre = sonar.centre_ranges(self._ranges, self.angles, self.positions, self.cfg.echo_depth)
-        return bool(np.any(near & (np.abs(centre - d) <= self.cfg.gate_max)))
-
     def _choose_new_leader(self) -> tuple[str, np.ndarray]:
-        """Run-time Form Change role: (new leader, its design position relative to me, own frame)."""
+        """Run-time Form Change role (``roles``): new leader and its design position relative to me."""
         cfg = self.cfg
-        mine = np.asarray(self.slots[self.agent])
-        side = self._free_side()
-        best: tuple[float, str, np.ndarray] | None = None
-        for other, xy in self.slots.items():
-            if other == self.agent:
-                continue
-            rel = np.asarray(xy) - mine
-            lateral = side * float(rel[1])
-            if rel[0] < -cfg.neighbour_behind or np.hypot(*rel) > cfg.neighbour_radius or lateral <= 0.0:
-                continue
-            if not self._sees(rel):
-                continue
-            if best is None or lateral > best[0]:
-                best = (lateral, other, rel)
-        if best is None:  # no free neighbour seen: line up behind the own leader
-            own = self.original[0]
-            rel = np.asarray(self.slots.get(own, mine + np.array([self.original[1], 0.0]))) - mine
-            return own, rel
-        return best[1], best[2]
+        side = roles.free_side(self._detected, self.angles, self._ranges, self.groups)
+
+        def sees(rel: np.ndarray) -> bool:
+            return roles.sees_robot(rel, self._ranges, self.angles, self.positions, self.half_cone,
+                                    cfg.visibility_radius, cfg.echo_depth, cfg.gate_max)
+
+        return roles.choose_new_leader(self.agent, self.slots, self.original[0], side, sees,
+                                       cfg.neighbour_behind, cfg.neighbour_radius)
 
     def _form_change(self, t: float, pose: np.ndarray) -> None:
         cfg = self.cfg

@@ -1,0 +1,82 @@
+"""Run-time Form Change roles [RECON]: which neighbour a blocked follower lines up behind.
+
+[S0] fixes the roles of its experiment (F1 lines up behind F2). Here the blocked follower decides
+from its own packet: the free side is the side away from its obstacle detections, and the new
+leader is the neighbour of the formation design that lies farthest towards that side, among those
+ahead of or abreast of it that its sonars actually see where the design puts them; with none, its
+own leader. Units: m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from formation_env.kinematics import wrap_angle
+from formation_env.policies.navigator import sonar
+from formation_env.policies.navigator.avoidance import SonarGroups
+
+
+def free_side(detected: np.ndarray, angles: np.ndarray, ranges: np.ndarray, groups: SonarGroups) -> float:
+    """+1 (left) or -1 (right): away from the detections' mean bearing; the freer side on a tie."""
+    detected = np.asarray(detected, dtype=bool)
+    if detected.any():
+        mean = float(np.mean(np.asarray(angles)[detected]))
+        if abs(mean) > 1e-6:
+            return -1.0 if mean > 0 else 1.0
+    left = float(np.max(ranges[groups.left])) if groups.left.any() else 0.0
+    right = float(np.max(ranges[groups.right])) if groups.right.any() else 0.0
+    return 1.0 if left >= right else -1.0
+
+
+def sees_robot(
+    rel: np.ndarray,
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    positions: np.ndarray,
+    half_cone: float,
+    body_radius: float,
+    echo_depth: float,
+    tolerance: float,
+) -> bool:
+    """Whether a sonar sees a robot at ``rel`` (own body frame): a sonar within half cone + its angular
+    half size of that bearing reads a centre range within ``tolerance`` of its distance."""
+    d = float(np.hypot(rel[0], rel[1]))
+    bearing = math.atan2(rel[1], rel[0])
+    h = half_cone + math.atan2(body_radius, max(d, 0.1))
+    near = np.abs(wrap_angle(np.asarray(angles) - bearing)) <= h
+    centre = sonar.centre_ranges(ranges, angles, positions, echo_depth)
+    return bool(np.any(near & (np.abs(centre - d) <= tolerance)))
+
+
+def choose_new_leader(
+    agent: str,
+    slots: Mapping[str, tuple[float, float]],
+    own_leader: str,
+    side: float,
+    sees: Callable[[np.ndarray], bool],
+    max_behind: float,
+    radius: float,
+) -> tuple[str, np.ndarray]:
+    """(new leader, its design position relative to ``agent``'s slot) for a Form Change.
+
+    Candidates: every other robot of ``slots`` at most ``max_behind`` behind and within ``radius`` of
+    ``agent``'s slot, on the free ``side`` and seen (``sees``); the one farthest towards the side
+    wins. With none, ``own_leader``.
+    """
+    mine = np.asarray(slots[agent], dtype=np.float64)
+    best: tuple[float, str, np.ndarray] | None = None
+    for other, xy in slots.items():
+        if other == agent:
+            continue
+        rel = np.asarray(xy, dtype=np.float64) - mine
+        lateral = side * float(rel[1])
+        if rel[0] < -max_behind or float(np.hypot(*rel)) > radius or lateral <= 0.0 or not sees(rel):
+            continue
+        if best is None or lateral > best[0]:
+            best = (lateral, other, rel)
+    if best is None:
+        return own_leader, np.asarray(slots.get(own_leader, (mine[0] + 0.6, mine[1])), dtype=np.float64) - mine
+    return best[1], best[2]
