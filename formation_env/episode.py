@@ -202,6 +202,8 @@ def run_episode(
     policy_rng = np.random.default_rng([seed, 1])
     for a in agents:
         controllers[a].reset(infos[a]["packet"], np.random.default_rng(policy_rng.integers(2**63)))
+        if hasattr(controllers[a], "set_team"):  # Form Change picks new leaders among the episode's agents
+            controllers[a].set_team(tuple(agents))
     w = env.world
     rec = {
         k: []

@@ -352,3 +352,24 @@ def test_config_validation_and_previous_switches() -> None:
         NavigatorConfig(formation_slots={"follower_0": (0.0, 0.0)})
     with pytest.raises(ConfigError, match=r"formation_slots\['follower_0'\]"):
         NavigatorConfig(formation_slots={"leader_0": (0.0, 0.0), "follower_0": (float("nan"), 0.0)})
+
+
+def test_form_change_roles_pick_the_farthest_free_neighbour_of_the_team() -> None:
+    from formation_env.formation import fujimori_slots
+    from formation_env.policies.navigator import roles
+
+    slots = fujimori_slots(4)
+    seen = lambda rel: True  # noqa: E731
+    # F1 blocked on its right: F2 (0.455 m to the left) beats L (0.155 m)
+    assert roles.choose_new_leader("follower_0", slots, "leader_0", 1.0, seen, 0.2, 1.0)[0] == "follower_1"
+    # ... unless F2 is not seen where the design puts it
+    not_f2 = lambda rel: abs(rel[1] - 0.455) > 0.01  # noqa: E731
+    assert roles.choose_new_leader("follower_0", slots, "leader_0", 1.0, not_f2, 0.2, 1.0)[0] == "leader_0"
+    # F3 blocked on its right: F4 is farthest left; without F4 in the team, F1 or F2 (never an absent robot)
+    assert roles.choose_new_leader("follower_2", slots, "follower_0", 1.0, seen, 0.2, 1.0)[0] == "follower_3"
+    three = {k: v for k, v in slots.items() if k != "follower_3"}
+    assert roles.choose_new_leader("follower_2", three, "follower_0", 1.0, seen, 0.2, 1.0)[0] == "follower_1"
+    # blocked on the left with nobody further right: the own leader, at its design offset
+    name, rel = roles.choose_new_leader("follower_0", slots, "leader_0", -1.0, seen, 0.2, 1.0)
+    np.testing.assert_allclose(rel, np.asarray(slots["leader_0"]) - np.asarray(slots["follower_0"]))
+    assert name == "leader_0"

@@ -103,6 +103,7 @@ class FollowerNavigator:
 
     def __init__(self, config: NavigatorConfig) -> None:
         self.cfg = config
+        self.team: frozenset[str] | None = None  # agents of the episode (``NavigatorPolicy.set_team``)
         self.events: list[tuple[float, str]] = []
         self._request: FormationChange | None = None
         self._event: str | None = None
@@ -218,7 +219,8 @@ class FollowerNavigator:
             return roles.sees_robot(rel, self._ranges, self.angles, self.positions, self.half_cone,
                                     cfg.visibility_radius, cfg.echo_depth, cfg.gate_max)
 
-        return roles.choose_new_leader(self.agent, self.slots, self.original[0], side, sees,
+        slots = self.slots if self.team is None else {a: xy for a, xy in self.slots.items() if a in self.team}
+        return roles.choose_new_leader(self.agent, slots, self.original[0], side, sees,
                                        cfg.neighbour_behind, cfg.neighbour_radius)
 
     def _form_change(self, t: float, pose: np.ndarray) -> None:

@@ -59,6 +59,11 @@ class NavigatorPolicy(BasePolicy):
         self._pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         self._started = True
 
+    def set_team(self, agents: tuple[str, ...] | list[str]) -> None:
+        """The agents of the episode (design knowledge, like the formation table): Form Change only
+        picks a new leader among them. Without it every robot of the design is a candidate."""
+        self.core.team = frozenset(agents)
+
     def act(self, packet: SensorPacket) -> np.ndarray:
         if not self._started:
             raise ConfigError(f"{self.name}: act() before reset()")
