@@ -8,7 +8,7 @@ seed: a successful one whose Form Change time is nearest the median of the succe
 
 * ``fig6_traces.png``: x-y traces of L, F1, F2 (solid) and each follower's estimated leader
   (dashed), with markers at Form Change (*), N-r start (triangles; the cyan ones are F1's leader
-  estimate at t_k3-1 and t_k3, the green one the target P of Eq. 7) and reconstruction done (o);
+  estimate at t_k3-1 and t_k3, the green one the target P of Eqs. 7-8) and reconstruction done (o);
 * ``fig7_x.png``: x(t) of the robots and the leader x estimated by F1 and F2;
 * ``fig8_modes.png``: mode flag (Table II) and formation shape code of F1 and F2 over time;
 * ``fig9_d_f1.png`` / ``fig10_gamma_f1.png``: d_f1 and gamma_f1 from Eq. 3 (sonar), from F1's
@@ -120,7 +120,7 @@ def make_figures(result: Any, out: Path, cfg: Any) -> dict[str, float | None]:
            for a in agents if a != "leader_0"}
 
     # ---- Fig. 6
-    fig, ax = plt.subplots(figsize=(10, 4.2))
+    fig, ax = plt.subplots(figsize=(10, 4.8))
     _draw_obstacles(ax, cfg)
     for a in agents:
         i = log.agents.index(a)
@@ -143,14 +143,14 @@ def make_figures(result: Any, out: Path, cfg: Any) -> dict[str, float | None]:
         tx = status_series(log, "follower_0", "target_x")[k3]
         ty = status_series(log, "follower_0", "target_y")[k3]
         if np.isfinite(tx):
-            ax.plot(tx, ty, "^", color="g", ms=11, label="target P (Eq. 7)")
+            ax.plot(tx, ty, "^", color="g", ms=11, label="target P (Eqs. 7-8)")
     if cfg.task.goal is not None:
         ax.plot(*cfg.task.goal, "kx", ms=10, label="goal")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("Fig. 6: traces (solid) and estimated leader traces (dashed)")
-    ax.legend(fontsize=7, ncol=3, loc="lower right")
+    ax.legend(fontsize=7, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.25))  # below the axes
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out / "fig6_traces.png", dpi=130)
