@@ -8,10 +8,12 @@ Modules (each testable on its own):
 * :mod:`.smi` -- the self-made input (SMI) follower law.
 * :mod:`.avoidance` -- the eight A-mode sub-modes and their commands.
 * :mod:`.approach` -- N-r Position Approach (Eqs. 7-8).
+* :mod:`.roles` -- run-time Form Change roles (which neighbour a blocked follower lines up behind).
 * :mod:`.modes` -- Mode Decision / Nav Select state machine of a follower (Figs. 3 and 5).
 * :mod:`.leader` -- the leader's goal seeking with avoidance.
 * :mod:`.policy` -- the Policy classes registered as ``navigator``, ``navigator-previous`` and
   ``navigator-leader``.
+* :mod:`.evaluation` -- the issue-10 success criterion, Wilson intervals and many-seed sweeps.
 """
 
 from formation_env.policies.navigator.config import NavigatorConfig
