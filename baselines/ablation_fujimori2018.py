@@ -9,7 +9,7 @@ Success (issue 10): L reaches the goal, no collision of any kind, every pairwise
 0.2 m of nominal at the end. Prints a markdown table (rate, Wilson 95 % interval, main failure
 causes) and writes ``ablation.md`` and ``ablation.png`` to ``--out``.
 
-Usage: ``python baselines/ablation_fujimori2018.py [--worlds 100] [--out outputs/fujimori2018_ablation]``.
+Usage: ``python baselines/ablation_fujimori2018.py [--worlds 100] [--scenario NAME] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -39,13 +39,13 @@ ARMS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
-def run_arms(worlds: int, progress: bool, arms: list[str] | None = None) -> dict[str, Sweep]:
+def run_arms(worlds: int, progress: bool, arms: list[str] | None = None, scenario: str = SCENARIO) -> dict[str, Sweep]:
     """One sweep per arm over seeds 0..worlds-1."""
     out = {}
     for arm in arms or list(ARMS):
         policy, overrides = ARMS[arm]
         params = {policy: overrides} if overrides else None
-        out[arm] = sweep(SCENARIO, range(worlds), label=arm, follower_policy=policy, policy_params=params,
+        out[arm] = sweep(scenario, range(worlds), label=arm, follower_policy=policy, policy_params=params,
                          progress=progress)
     return out
 
@@ -63,7 +63,7 @@ def table(results: dict[str, Sweep]) -> str:
     return "\n".join(lines)
 
 
-def plot(results: dict[str, Sweep], path: Path) -> None:
+def plot(results: dict[str, Sweep], path: Path, scenario: str = SCENARIO) -> None:
     """Bar chart of the success rates with their Wilson 95 % intervals."""
     import matplotlib
 
@@ -82,7 +82,7 @@ def plot(results: dict[str, Sweep], path: Path) -> None:
     ax.set_ylabel("success rate [%] (Wilson 95 % CI)")
     ax.set_ylim(0, 100)
     n = len(next(iter(results.values())).outcomes)
-    ax.set_title(f"{SCENARIO}: {n} worlds per arm")
+    ax.set_title(f"{scenario}: {n} seeds per arm")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -92,6 +92,7 @@ def plot(results: dict[str, Sweep], path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worlds", type=int, default=100, help="worlds (seeds 0..N-1) per arm")
+    parser.add_argument("--scenario", default=SCENARIO, help="the random family (default) or another scenario")
     parser.add_argument("--arms", nargs="*", default=None, choices=list(ARMS), help="subset of arms")
     parser.add_argument("--out", default="outputs/fujimori2018_ablation")
     parser.add_argument("--no-progress", action="store_true")
@@ -100,10 +101,10 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--worlds = {args.worlds}: must be >= 1")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = run_arms(args.worlds, not args.no_progress, args.arms)
+    results = run_arms(args.worlds, not args.no_progress, args.arms, args.scenario)
     text = table(results)
     (out / "ablation.md").write_text(text + "\n")
-    plot(results, out / "ablation.png")
+    plot(results, out / "ablation.png", args.scenario)
     print(text)
     print(f"results written to {out}/")
     return 0
