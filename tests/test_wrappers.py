@@ -505,7 +505,7 @@ def test_per_world_form_change_matches_the_follower_env():
     """Navigator followers request Triangle -> Line; both views apply it to the same world and step."""
     from formation_env.wrappers import FormationVecEnv
 
-    seed, steps = 0, 230
+    seed, steps = 0, 300  # the packaged obstacle is met at ~26 s (issue 10 placement)
     scen = "fujimori2018_large_obstacle"
     fenv = FollowerEnv(scen, agent="follower_1", policies="navigator", info_packets=True, max_cycles=steps)
     venv = FormationVecEnv(
