@@ -28,9 +28,11 @@ def _right_obstacle() -> np.ndarray:
     return r
 
 
-def _front_right_obstacle() -> np.ndarray:
+def _front_right_obstacle(neighbour_left: bool = True) -> np.ndarray:
     r = np.full(7, 3.5)
-    r[5] = 0.15  # -30 deg (outside F1's tracking set 1..4), below detect_diagonal: an obstacle ahead-right
+    r[5] = 0.15  # -30 deg (outside F1's tracking set 1..4), below its threshold: an obstacle ahead-right
+    if neighbour_left:
+        r[0] = 0.155  # +90 deg: F2 beside F1 where the Triangle puts it
     return r
 
 
@@ -50,7 +52,7 @@ def test_keep_command_holds_the_last_a_command_for_keep_time() -> None:
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(agent="follower_1", gamma_ref_deg=-30.0), RNG)
     t = 0.0
-    for _ in range(5):
+    for _ in range(12):  # past the 1 s start calibration
         t += 0.1
         pol.act(make_packet(agent="follower_1", time=t, gamma_ref_deg=-30.0))
         assert pol.status()["mode_flag"] == FLAG_NF
@@ -73,7 +75,7 @@ def test_keep_command_holds_the_last_a_command_for_keep_time() -> None:
 
 
 def test_previous_algorithm_has_no_keep_command() -> None:
-    pol = NavigatorPolicy(previous=True)
+    pol = NavigatorPolicy(previous=True, calibration_time=0.0)
     pol.reset(make_packet(agent="follower_1", gamma_ref_deg=-30.0), RNG)
     pol.act(make_packet(agent="follower_1", time=0.1, ranges=_right_obstacle(), gamma_ref_deg=-30.0))
     assert pol.status()["mode_flag"] == FLAG_RIGHT
@@ -82,7 +84,7 @@ def test_previous_algorithm_has_no_keep_command() -> None:
 
 
 def test_form_change_swaps_leader_references_and_waits() -> None:
-    cfg = NavigatorConfig(wait_time=2.0)
+    cfg = NavigatorConfig(wait_time=2.0, calibration_time=0.0)
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(), RNG)
     pol.act(make_packet(time=0.1))
@@ -99,10 +101,11 @@ def test_form_change_swaps_leader_references_and_waits() -> None:
     assert pol.formation_request() is None  # asked once
     assert st["leader"] == "follower_1" and st["shape_code"] == 71 and st["waiting"]
     np.testing.assert_array_equal(action, [0.0, 0.0])  # Wait
-    # the leader estimate jumps from L to F2's predicted place (behind-left of L)
-    lx, ly = before["leader_est_x"], before["leader_est_y"]
-    assert st["leader_est_x"] == pytest.approx(lx - 0.6 * math.cos(math.radians(30)), abs=0.02)
-    assert st["leader_est_y"] == pytest.approx(ly + 0.3, abs=0.02)
+    # the estimate jumps to F2's design place seen from F1's own pose (origin, heading 0): F2 - F1 slot
+    assert before["leader"] == "leader_0"
+    assert st["leader_est_x"] == pytest.approx(0.6 * math.cos(math.radians(15)) - 0.6 * math.cos(math.radians(30)),
+                                               abs=1e-6)
+    assert st["leader_est_y"] == pytest.approx(0.6 * math.sin(math.radians(15)) + 0.3, abs=1e-6)
     # still waiting (and standing) for wait_time, even once the obstacle is out of view
     for k in range(1, 19):
         act = pol.act(make_packet(time=t + 0.1 * k, ranges=_front_right_obstacle() if k < 5 else None))
@@ -111,7 +114,8 @@ def test_form_change_swaps_leader_references_and_waits() -> None:
 
 
 def test_reconstruction_requests_the_original_formation_and_finishes_at_p() -> None:
-    cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0)
+    cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0,
+                          calibration_time=0.0, nr_target_eq7=True, eq8_literal=True)
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(), RNG)
     pol.act(make_packet(time=0.1, ranges=_front_right_obstacle()))
@@ -168,6 +172,10 @@ def test_every_action_is_finite_and_inside_the_action_space(angles: np.ndarray) 
             pol.reset(make_packet(agent=agent, angles_deg=angles, gamma_ref_deg=g), rng)
             leader = NavigatorLeaderPolicy()
             leader.reset(make_packet(agent="leader_0", angles_deg=angles, leader=None), rng)
+            raw: list[tuple[float, float]] = []  # the physical commands before normalise_command
+            for core in (pol.core, leader.core):
+                step = core.step
+                core.step = lambda pkt, _step=step, _raw=raw: _raw.append(_step(pkt)) or _raw[-1]  # type: ignore
             pose = np.zeros(3)
             for k in range(400):
                 ranges = rng.uniform(0.1, 3.5, n) if k % 3 else np.full(n, 3.5)
@@ -189,6 +197,7 @@ def test_every_action_is_finite_and_inside_the_action_space(angles: np.ndarray) 
                     assert np.all(np.isfinite(act)) and np.all(np.abs(act) <= 1.0)
                     st = p.status()
                     assert isinstance(st["mode_flag"], int)
+            assert len(raw) == 800 and np.all(np.isfinite(np.asarray(raw)))
 
 
 def test_leader_decelerates_in_f_mode_and_stops_at_goal() -> None:
@@ -230,3 +239,72 @@ def test_follower_holds_formation_on_ideal_sonar_readings() -> None:
     assert float(np.hypot(*rel)) == pytest.approx(0.6, abs=0.06)
     assert math.degrees(math.atan2(rel[1], rel[0]) - th) == pytest.approx(15.0, abs=8.0)
     assert pol.status()["mode_flag"] == FLAG_NF
+
+
+def _blocked(agent: str, gamma: float, ranges: np.ndarray) -> NavigatorPolicy:
+    pol = NavigatorPolicy(calibration_time=0.0)
+    pol.reset(make_packet(agent=agent, gamma_ref_deg=gamma), RNG)
+    pol.act(make_packet(agent=agent, time=0.1, gamma_ref_deg=gamma, ranges=ranges))
+    return pol
+
+
+def test_form_change_roles_are_decided_at_run_time() -> None:
+    # F2 blocked on its left (the mirrored world): it lines up behind F1, seen on its right
+    r = np.full(7, 3.5)
+    r[1] = 0.15  # +30 deg obstacle ahead-left
+    r[6] = 0.155  # -90 deg: F1 beside F2
+    req = _blocked("follower_1", -30.0, r).formation_request()
+    assert req is not None and req.follower == "follower_1" and req.leader == "follower_0"
+    # F1 blocked on its right but nobody seen on its left (a lone follower): Line behind its own leader
+    req = _blocked("follower_0", 15.0, _front_right_obstacle(neighbour_left=False)).formation_request()
+    assert req is not None and req.leader == "leader_0" and req.shape_code == 71 and req.bearing == 0.0
+    # F1 blocked on its LEFT: F2 is on the blocked side, so F1 does not line up behind it
+    r = np.full(7, 3.5)
+    r[1] = 0.05  # +30 deg (a tracking sonar): far shorter than the leader there -> an obstacle
+    r[0] = 0.155
+    req = _blocked("follower_0", 15.0, r).formation_request()
+    assert req is not None and req.leader == "leader_0"
+
+
+def test_normalise_command_refuses_non_finite_commands() -> None:
+    from formation_env.policies.base import NonFiniteCommandError, normalise_command
+
+    pkt = make_packet()
+    np.testing.assert_allclose(normalise_command(0.1, -10.0, pkt), [0.5, -1.0])
+    for v, w in ((math.nan, 0.0), (0.0, math.inf), (-math.inf, 0.0)):
+        with pytest.raises(NonFiniteCommandError, match="follower_0: policy command .* is not finite"):
+            normalise_command(v, w, pkt)
+
+
+def test_start_calibration_takes_what_is_seen_in_the_first_second_for_the_formation() -> None:
+    pol = NavigatorPolicy()
+    pol.reset(make_packet(), RNG)
+    r = _front_right_obstacle()
+    pol.act(make_packet(time=0.5, ranges=r))  # inside calibration_time: a neighbour, not an obstacle
+    assert pol.status()["mode_flag"] == FLAG_NF and pol.formation_request() is None
+    r2 = r.copy()
+    r2[5] = 0.15 - pol.config.calibration_margin - 0.01  # later and clearly closer than at the start
+    pol.act(make_packet(time=1.5, ranges=r2))
+    assert pol.status()["mode_flag"] != FLAG_NF and pol.formation_request() is not None
+
+
+def test_default_reconstruction_target_keeps_eq7_lateral_distance_and_stops_drifting_at_the_goal() -> None:
+    cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0, calibration_time=0.0)
+    pol = NavigatorPolicy(cfg)
+    pol.reset(make_packet(), RNG)
+    pol.act(make_packet(time=0.1, ranges=_front_right_obstacle()))
+    t, prev = 0.1, pol.status()
+    while pol.status()["mode_flag"] != FLAG_NR and t < 4.5:
+        prev = pol.status()
+        t += 0.1
+        pol.act(make_packet(time=t))
+    st = pol.status()
+    assert st["mode_flag"] == FLAG_NR
+    f2 = np.array([prev["leader_est_x"], prev["leader_est_y"]])
+    d_f = prev["d_est"]
+    back = 0.6 * math.cos(math.radians(15)) - 0.6 * math.cos(math.radians(30))  # F1 slot 0.06 m behind F2's
+    # P(t_k3): the design's longitudinal offset, Eq. 7's lateral distance d_f1 (F1 at the origin, heading 0)
+    np.testing.assert_allclose([st["target_x"], st["target_y"]], f2 + np.array([-back, -d_f]), atol=1e-9)
+    # P drifts with L towards the goal (6, 0) and stops where L would be there (far away here: it moves)
+    pol.act(make_packet(time=t + 0.1))
+    assert pol.status()["target_x"] > st["target_x"]

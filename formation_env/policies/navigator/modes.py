@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.kinematics import wrap_angle
-from formation_env.policies.navigator import approach, avoidance, sonar
+from formation_env.policies.navigator import approach, avoidance, roles, sonar
 from formation_env.policies.navigator.config import (
     A_FLAGS,
     FLAG_BACK,
@@ -70,6 +70,9 @@ class _Reconstruction:
     target: np.ndarray
     theta_p: float
     start: float
+    drift_left: float = math.inf  # [m] Eq. 8 drift still to go (P stops where L would be at its goal)
+    line_leader: np.ndarray | None = None  # (x, y, theta) Move-Predicted estimate of the Line leader
+    via_offset: np.ndarray | None = None  # [m] Q = P + this: first leg (a side step), None once reached
 
 
 @dataclass
@@ -100,6 +103,7 @@ class FollowerNavigator:
 
     def __init__(self, config: NavigatorConfig) -> None:
         self.cfg = config
+        self.team: frozenset[str] | None = None  # agents of the episode (``NavigatorPolicy.set_team``)
         self.events: list[tuple[float, str]] = []
         self._request: FormationChange | None = None
         self._event: str | None = None
@@ -112,7 +116,11 @@ class FollowerNavigator:
         self.angles = np.asarray(packet.sonar_angles, dtype=np.float64)
         self.positions = np.asarray(packet.sonar_positions, dtype=np.float64).reshape(-1, 2)
         self.groups = avoidance.sonar_groups(self.angles)
-        self.thresholds = avoidance.detection_thresholds(self.angles, cfg)
+        self.caps = avoidance.detection_thresholds(self.angles, cfg)
+        self._start_min = np.asarray(packet.sonar_ranges, dtype=np.float64).copy()
+        self._calibrate_until = float(packet.time) + cfg.calibration_time
+        self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
+                                                          cfg.detect_floor)
         self.half_cone = 0.5 * float(packet.cone_width)
         self.along = self.positions[:, 0] * np.cos(self.angles) + self.positions[:, 1] * np.sin(self.angles)
         if packet.leader is None:
@@ -130,7 +138,7 @@ class FollowerNavigator:
             shape_code=self.original[3],
         )
         self.est = LeaderEstimate(cfg.heading_window, cfg.heading_min_travel, cfg.speed_gain, cfg.v0, self.dt,
-                                  max_turn_rate=cfg.estimate_turn_rate, v_cap=cfg.v_max)
+                                  max_turn_rate=cfg.estimate_turn_rate, v_cap=cfg.v0)
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         # [S0 IV]: the robots start in formation; what they detect first is taken to be the leader.
         self.est.reset(
@@ -140,6 +148,8 @@ class FollowerNavigator:
             self.angles, self.state.gamma_ref, cfg.assign_half_width
         )
         self.state.timers.last_fix = float(packet.time)
+        self.slots = cfg.slots()
+        self._line_rel = np.zeros(2)
         self.prev_theta = float(pose[2])
         self.events = []
         self._request = None
@@ -197,17 +207,30 @@ class FollowerNavigator:
             cfg.use_form_change
             and not self.state.form_changed
             and (flag in _FRONT_FLAGS or ahead)
-            and self.agent in cfg.form_change_leaders
+            and self.agent in self.slots
         )
+
+    def _choose_new_leader(self) -> tuple[str, np.ndarray]:
+        """Run-time Form Change role (``roles``): new leader and its design position relative to me."""
+        cfg = self.cfg
+        side = roles.free_side(self._detected, self.angles, self._ranges, self.groups)
+
+        def sees(rel: np.ndarray) -> bool:
+            return roles.sees_robot(rel, self._ranges, self.angles, self.positions, self.half_cone,
+                                    cfg.visibility_radius, cfg.echo_depth, cfg.gate_max)
+
+        slots = self.slots if self.team is None else {a: xy for a, xy in self.slots.items() if a in self.team}
+        return roles.choose_new_leader(self.agent, slots, self.original[0], side, sees,
+                                       cfg.neighbour_behind, cfg.neighbour_radius)
 
     def _form_change(self, t: float, pose: np.ndarray) -> None:
         cfg = self.cfg
         st = self.state
-        new_leader = cfg.form_change_leaders[self.agent]
-        off = np.asarray(cfg.new_leader_offsets[new_leader], dtype=np.float64)
-        c, s = math.cos(self.est.theta), math.sin(self.est.theta)
-        guess = self.est.position + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
-        self.est.reassign(guess, self.est.theta)
+        new_leader, rel = self._choose_new_leader()
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        guess = pose[:2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+        self.est.reassign(guess, float(pose[2]))
+        self._line_rel = rel
         st.leader, st.d_ref, st.gamma_ref, st.shape_code = (
             new_leader,
             cfg.line_distance,
@@ -231,17 +254,60 @@ class FollowerNavigator:
         )
         self._log(t, f"Form Change: {self.agent} -> Line behind {new_leader}")
 
+    def _reconstruction_target(self, pose: np.ndarray, d_f: float) -> np.ndarray:
+        """P(t_k3): Eq. 7 when the original slot is beside the Line leader ([S0]'s case, either side),
+        else the original slot relative to the Line leader's estimate (design position)."""
+        rel = -np.asarray(self._line_rel)  # my original slot relative to the Line leader's slot
+        if self.cfg.nr_target_eq7 and abs(rel[1]) >= abs(rel[0]):
+            return approach.approach_target(pose, d_f, side=-1.0 if rel[1] < 0 else 1.0)  # Eq. 7
+        if abs(rel[1]) >= abs(rel[0]):  # beside the Line leader: Eq. 7's lateral distance d_f1, the design's
+            rel = np.array([rel[0], math.copysign(max(abs(rel[1]), d_f), rel[1])])  # longitudinal offset
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
+    def _design_leader(self, pose: np.ndarray) -> np.ndarray:
+        """Where the design puts the original leader: the Line leader's estimate + the slot offset
+        between them (rotated by the follower's heading) [m]."""
+        own = self.original[0]
+        line = self.state.leader
+        if own not in self.slots or line not in self.slots:
+            return self.est.position.copy()
+        rel = np.asarray(self.slots[own]) - np.asarray(self.slots[line])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
     def _start_reconstruction(self, t: float, pose: np.ndarray, goal: np.ndarray | None) -> None:
         cfg = self.cfg
         st = self.state
         d_f, _ = self._leader_geometry(pose)
-        target = approach.approach_target(pose, d_f)  # Eq. 7
-        theta_p = approach.target_heading(target, goal) if goal is not None else float(pose[2])  # Eq. 8
+        target = self._reconstruction_target(pose, d_f)  # Eq. 7
         leader, d_ref, gamma_ref, shape = self.original
-        base = self.est.position if cfg.eq9_literal else target
-        self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)  # Eq. 9
+        theta_p = float(pose[2])
+        if goal is not None:  # Eq. 8
+            if cfg.eq8_literal:  # bearing from P to L's goal, as printed
+                theta_p = approach.target_heading(target, goal)
+            else:  # L's bearing to its goal from where the design puts L relative to the Line leader
+                theta_p = approach.target_heading(self._design_leader(pose), goal)
+        line_leader = np.array([*self.est.position, self.est.theta])
+        # Eq. 8 assumes L drives to its goal at v0; L stops there, so P stops where L would be at the goal
+        drift_left = math.inf
+        if goal is not None:
+            drift_left = max(0.0, float(np.dot(np.asarray(goal) - self._design_leader(pose),
+                                               [math.cos(theta_p), math.sin(theta_p)])))
+        if st.leader != leader:  # Eq. 9 (nothing to re-assign when the Line leader was the own leader)
+            base = self.est.position if cfg.eq9_literal else target
+            self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)
         st.leader, st.d_ref, st.gamma_ref, st.shape_code = leader, d_ref, gamma_ref, shape
-        st.reconstruction = _Reconstruction(target=target, theta_p=theta_p, start=t)
+        via = None
+        seg = target - pose[:2]
+        if float(np.hypot(*seg)) > 0:
+            u = seg / float(np.hypot(*seg))
+            off = line_leader[:2] - pose[:2]
+            lateral = abs(float(u[0] * off[1] - u[1] * off[0]))  # Line leader's distance from the segment
+            if lateral < cfg.nr_pass_clearance and 0.0 < float(np.dot(off, u)) < float(np.hypot(*seg)):
+                via = pose[:2] - line_leader[:2]  # Q = P + (F1 - F2): beside F1 as P is beside F2
+        st.reconstruction = _Reconstruction(target=target, theta_p=theta_p, start=t, drift_left=drift_left,
+                                            line_leader=line_leader, via_offset=via)
         st.timers.last_fix = t
         self._request = FormationChange(
             follower=self.agent, leader=leader, distance=d_ref, bearing=gamma_ref, shape_code=shape
@@ -258,14 +324,32 @@ class FollowerNavigator:
         ranges = np.asarray(packet.sonar_ranges, dtype=np.float64)
         fired = np.asarray(packet.sonar_fired, dtype=bool)
         self._event = None
+        if t <= self._calibrate_until:  # [S0] IV: what is seen in the first seconds is the formation
+            self._start_min = np.minimum(self._start_min, np.where(fired, ranges, np.inf))
+            self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
+                                                              cfg.detect_floor)
         self._ranges = ranges
         self._time = t
         previous_flag = st.flag
 
         # --- obstacle detection (tracking sonars excluded unless clearly short of the leader)
         d_hat, g_hat = self._leader_geometry(pose)
-        leader_raw = d_hat - self.along - cfg.echo_depth
+        # what each sonar would read of the leader: an obstacle in front of it reads clearly shorter
+        leader_raw = sonar.predicted_readings(d_hat, g_hat, self.angles, self.positions, self.half_cone,
+                                              cfg.echo_depth)
+        leader_raw = np.where(np.isfinite(leader_raw), leader_raw, d_hat - self.along - cfg.echo_depth)
         tracking = self._exclusion_mask(g_hat)
+        rec = st.reconstruction
+        if rec is not None and rec.line_leader is not None:  # in N-r the old Line leader is no obstacle
+            rel = rec.line_leader[:2] - pose[:2]
+            d_o = float(np.hypot(rel[0], rel[1]))
+            g_o = float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2]))
+            raw_o = sonar.predicted_readings(d_o, g_o, self.angles, self.positions, self.half_cone,
+                                             cfg.echo_depth + cfg.shadow_margin)  # its estimate is only predicted
+            near_o = np.isfinite(raw_o) | (np.abs(wrap_angle(self.angles - g_o)) <= cfg.exclude_half_width)
+            raw_o = np.where(np.isfinite(raw_o), raw_o, d_o - self.along - cfg.echo_depth)
+            leader_raw = np.where(near_o & tracking, np.minimum(leader_raw, raw_o), np.where(near_o, raw_o, leader_raw))
+            tracking = tracking | near_o
         detected = avoidance.detect_obstacles(ranges, self.thresholds, tracking, leader_raw, cfg.shadow_margin)
         near = ranges < cfg.nr_clear_distance
         near &= ~tracking | (ranges < leader_raw - cfg.shadow_margin)
@@ -349,10 +433,20 @@ class FollowerNavigator:
             and not self._reconstructed
         ):
             self._start_reconstruction(t, pose, goal)
+            if not cfg.use_position_approach:  # ablation: no drive to P, N-f re-forms the shape
+                st.reconstruction = None
+                self._reconstructed = True
         if st.reconstruction is not None:
             rec = st.reconstruction
-            if previous_flag == FLAG_NR:
-                rec.target = approach.drift_target(rec.target, rec.theta_p, cfg.v0, self.dt)  # Eq. 8
+            # L (and with it P and the old Line leader) slows down in F-mode and stops at its goal
+            v_drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
+            if previous_flag == FLAG_NR and v_drift > 0.0:
+                rec.target = approach.drift_target(rec.target, rec.theta_p, v_drift, self.dt)  # Eq. 8
+            rec.drift_left -= v_drift * self.dt
+            if rec.line_leader is not None:  # Move Prediction of the old Line leader (Eq. 6)
+                x, y, th = rec.line_leader
+                rec.line_leader = np.array([x + v_drift * self.dt * math.cos(th), y + v_drift * self.dt * math.sin(th),
+                                            th])
             if cfg.use_move_prediction:
                 self.est.move_predict()
             dist = float(np.hypot(*(rec.target - pose[:2])))
@@ -360,12 +454,29 @@ class FollowerNavigator:
                 st.reconstruction = None
                 self._reconstructed = True
                 self._log(t, f"Reconstruction done: {self.agent} tracks {st.leader} again")
+                # at P the follower is in its slot: its leader is where its references put it (as at
+                # the start, [S0] IV); the Eq. 9 estimate only bridged the approach [RECON]
+                self.est.reassign(fix_from_measurement(pose, st.d_ref, st.gamma_ref), self.est.theta, cfg.v0)
                 _, g = self._leader_geometry(pose)
                 st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
             else:
                 st.flag = FLAG_NR
-                v, w = approach.approach_command(pose, rec.target, cfg.v_max, cfg.nr_gain_heading)
-                return v, float(np.clip(w, -cfg.omega_follow_max, cfg.omega_follow_max))
+                aim = rec.target
+                if rec.via_offset is not None:  # side step first: the straight line to P grazes the Line leader
+                    aim = rec.target + rec.via_offset
+                    if float(np.hypot(*(aim - pose[:2]))) <= cfg.nr_via_reach:
+                        rec.via_offset = None
+                        aim = rec.target
+                v, w = approach.approach_command(pose, aim, cfg.v_max, cfg.nr_gain_heading)
+                if rec.via_offset is None:  # arrive at P at its own speed, not at v_max [RECON]
+                    drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
+                    v = min(v, drift + cfg.nr_arrive_gain * float(np.hypot(*(rec.target - pose[:2]))))
+                if rec.line_leader is not None:  # do not close on the Line leader while passing it [RECON]
+                    rel = rec.line_leader[:2] - pose[:2]
+                    c = math.cos(float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2])))
+                    if float(np.hypot(rel[0], rel[1])) < cfg.line_distance + cfg.gate and c > 0.1:
+                        v = min(v, cfg.v0 / c)
+                return v, float(np.clip(w, -cfg.omega_avoid, cfg.omega_avoid))
         return self._follow(t, pose, ranges, fired, goal)
 
     def _follow(
@@ -422,9 +533,27 @@ class FollowerNavigator:
         )
         if flag == FLAG_FINAL:
             v = max(v, -cfg.v_slow)
+        v = min(v, self._guard_speed(ranges))
         omega = float(np.clip(omega, -cfg.omega_follow_max, cfg.omega_follow_max))
         st.flag = flag
         return v, omega
+
+    def _guard_speed(self, ranges: np.ndarray) -> float:
+        """Speed cap [m/s] that keeps a follower off the robot in front of it [RECON].
+
+        A forward sonar (|phi| < 70 deg) that saw a neighbour at the start and now reads more than
+        ``guard_margin`` [m] shorter than then means that neighbour came closer than the formation
+        puts it (the leader turning towards the follower, say): the speed is ramped from v0 down to
+        0 over a further ``guard_band`` [m]. Nothing is capped while every such reading is normal.
+        """
+        cfg = self.cfg
+        watch = (np.abs(self.angles) < np.radians(70.0)) & (self._start_min < cfg.guard_watch)
+        if not watch.any():
+            return math.inf
+        excess = float(np.max((self._start_min - cfg.guard_margin - ranges)[watch]))
+        if excess <= 0.0:
+            return math.inf
+        return cfg.v0 * max(0.0, 1.0 - excess / cfg.guard_band)
 
     # ------------------------------------------------------------- reporting
     def pop_request(self) -> FormationChange | None:
