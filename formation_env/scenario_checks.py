@@ -156,6 +156,14 @@ def _check_procedural(cfg: ScenarioConfig) -> None:
         return
     check_count(p.n_obstacles, "scenario.procedural.n_obstacles", MAX_PROCEDURAL_OBSTACLES, "obstacles")
     check_count(p.max_tries, "scenario.procedural.max_tries", MAX_PROCEDURAL_TRIES, "tries")
+    if p.large_obstacle:  # the large-obstacle family keeps the scenario's starts and goal, samples the obstacle
+        if cfg.task.goal is None:
+            raise ConfigError("scenario.procedural.large_obstacle needs scenario.task.goal (the obstacle is placed "
+                              "across the paths from the configured starts towards that goal)")
+        if cfg.task.trajectory is not None:
+            raise ConfigError("scenario.task.trajectory cannot be combined with scenario.procedural.large_obstacle "
+                              "(the obstacle is placed across the goal-seeking paths)")
+        return
     reason = "procedural worlds sample it at every reset; remove it or the procedural section"
     if cfg.task.goal is not None:
         raise ConfigError(f"scenario.task.goal {list(cfg.task.goal)} cannot be combined with scenario.procedural "

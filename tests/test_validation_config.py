@@ -322,3 +322,11 @@ def test_odometry_values_of_the_wrong_shape_name_the_field():
         BatchedFormationEnv(FUJI, odometry={"slip_std": [""]})
     with pytest.raises(ConfigError, match=r"scenario\.odometry\.ekf_wheel_var must be a list of 2 finite numbers"):
         BatchedFormationEnv(FUJI, odometry={"ekf_wheel_var": [{}, 1.0]})
+
+
+def test_large_obstacle_family_keeps_the_scenario_goal_and_needs_one() -> None:
+    """The large-obstacle family samples only the obstacle: task.goal is kept, and required."""
+    cfg = load_scenario("fujimori2018_large_obstacle_random")
+    assert cfg.procedural is not None and cfg.procedural.large_obstacle and cfg.task.goal == (6.0, 0.0)
+    with pytest.raises(ConfigError, match=r"procedural\.large_obstacle needs scenario\.task\.goal"):
+        load_scenario("fujimori2018_large_obstacle_random", task={"goal": None})
