@@ -15,8 +15,10 @@ feed-forward velocity (v~, omega~) from the target-state block, the error is tak
     omega = omega~ + k_y v~ y_e + k_phi sin(phi_e)           (repo variant, default)
     omega = omega~ + v~ (k_y y_e + k_phi sin(phi_e))         (original Kanayama, ``scale_heading_gain``)
 
-Gains k_x [1/s], k_y [1/m^2], k_phi [1/s] (repo variant) or [1/m] (original); defaults
-[7, 12, 1] (MiR200_Formation HEAD). The command is clamped to the robot's (v_max, omega_max).
+Gains k_x [1/s], k_y [1/m^2], k_phi [1/s] (repo variant) or [1/m] (original). Presets
+(:data:`CARTESIAN_GAIN_PRESETS`): ``paper2020`` (7, 12, 2), MiR200_Formation from April to June
+2020, the paper's era (default); ``mf_head`` (7, 12, 1), the repository's later HEAD.
+The command is clamped to the robot's (v_max, omega_max).
 The repo variant keeps heading correction at v~ = 0; its lateral loop is s^2 + k_phi s + k_y v~^2.
 """
 
@@ -31,8 +33,26 @@ from formation_env.errors import ConfigError
 from formation_env.kinematics import wrap_angle
 from formation_env.policies.base import BasePolicy
 from formation_env.policies.registry import register
-from formation_env.policies.target_state import FeedForward, Source, TargetStateGenerator
+from formation_env.policies.target_state import FILTER_WINDOW_S, FeedForward, Source, TargetStateGenerator
 from formation_env.types import SensorPacket
+
+CARTESIAN_GAIN_PRESETS: dict[str, tuple[float, float, float]] = {
+    "paper2020": (7.0, 12.0, 2.0),
+    "mf_head": (7.0, 12.0, 1.0),
+}
+"""(k_x, k_y, k_phi) by preset: the paper's era (MiR200_Formation 303ad8e-6e1c0e5) and HEAD."""
+
+
+def resolve_gains(gains: Any, preset: str | None, name: str) -> tuple[float, ...]:
+    """Explicit ``gains`` or the ``preset``'s (default ``paper2020``); both at once is an error."""
+    if gains is not None and preset is not None:
+        raise ConfigError(f"{name}: give gains_preset ({preset!r}) or gains ({gains!r}), not both")
+    if gains is None:
+        key = "paper2020" if preset is None else preset
+        if key not in CARTESIAN_GAIN_PRESETS:
+            raise ConfigError(f"{name} gains_preset must be one of {sorted(CARTESIAN_GAIN_PRESETS)}, got {key!r}")
+        gains = CARTESIAN_GAIN_PRESETS[key]
+    return check_gains(gains, 3, f"{name} gains (k_x, k_y, k_phi)")
 
 
 def body_frame_error(pose: np.ndarray, target_pose: np.ndarray) -> np.ndarray:
@@ -89,10 +109,14 @@ class CartesianPolicy(BasePolicy):
     (ground truth, odometry or EKF, set by the scenario's ``pose_source``).
 
     Args:
-        gains: (k_x [1/s], k_y [1/m^2], k_phi [1/s]); default (7, 12, 1).
+        gains: (k_x [1/s], k_y [1/m^2], k_phi [1/s]); ``None`` = the preset's.
+        gains_preset: a key of :data:`CARTESIAN_GAIN_PRESETS` (default ``paper2020``, (7, 12, 2));
+            not together with ``gains``.
         source: ``actual`` (case I) or ``reference`` (case II).
-        feedforward: ``closed_form`` or ``numerical``.
-        filter_window: input moving-average length N (20 in the paper; 1 = no filter, case III).
+        feedforward: ``numerical`` (the paper's, default) or ``closed_form``.
+        filter_window_s: input moving-average window [s] (default 0.4 s, the authors' code;
+            0 = no filter, case III).
+        reverse_enter_deg, reverse_exit_deg: forward/reverse hysteresis of the target-state block [deg].
         v_min: target speed below which the target heading is held [m/s].
         scale_heading_gain: original Kanayama omega law (k_phi multiplied by v~).
 
@@ -103,16 +127,26 @@ class CartesianPolicy(BasePolicy):
 
     def __init__(
         self,
-        gains: Sequence[float] = (7.0, 12.0, 1.0),
+        gains: Sequence[float] | None = None,
+        gains_preset: str | None = None,
         source: Source = "actual",
-        feedforward: FeedForward = "closed_form",
-        filter_window: int = 20,
+        feedforward: FeedForward = "numerical",
+        filter_window_s: float = FILTER_WINDOW_S,
         v_min: float = 0.02,
         scale_heading_gain: bool = False,
+        reverse_enter_deg: float = 150.0,
+        reverse_exit_deg: float = 90.0,
     ) -> None:
-        self.gains = check_gains(gains, 3, "cartesian gains (k_x, k_y, k_phi)")
+        self.gains = resolve_gains(gains, gains_preset, "cartesian")
         self.scale_heading_gain = bool(scale_heading_gain)
-        self.target = TargetStateGenerator(source, feedforward, filter_window, v_min)
+        self.target = TargetStateGenerator(
+            source,
+            feedforward,
+            filter_window_s,
+            v_min,
+            reverse_enter_deg=reverse_enter_deg,
+            reverse_exit_deg=reverse_exit_deg,
+        )
         self._status: dict[str, Any] = {}
 
     def reset(self, packet: SensorPacket, rng: np.random.Generator) -> None:
@@ -149,5 +183,5 @@ register(
     "cartesian",
     CartesianPolicy,
     "Recker et al. 2020 Cartesian (Kanayama) follower: body-frame errors, feed-forward from the "
-    "target-state block (source actual/reference, closed-form or filtered numerical)",
+    "target-state block (source actual/reference, filtered numerical or closed-form)",
 )

@@ -17,14 +17,28 @@ Exact linearisation (Eq. 2-4 with the computed omega in Eq. 3):
     omega_f = (cos(gamma)/d) [alpha2 l wrap(psi~ - psi) - v_l sin(psi) + l omega_l + rho sin(gamma)]
     v_f     = rho - d omega_f tan(gamma)
 
-gives the closed loop l' = alpha1 (l~ - l), psi' = alpha2 (psi~ - psi). The target (l~, psi~) is
-the target offset point q~ = p~ + d e(phi~) from the target-state block (rigid transform of the
-reference offset, heading of the target velocity), so that in steady motion the follower's
-*centre* sits at its reference offset. Guards: |cos gamma| >= ``cos_min`` (sign kept), l >= 1e-3 m,
-output clamped to the robot's (v_max, omega_max). Gains alpha1, alpha2 [1/s]; d [m]. Defaults
-alpha1 = 1, alpha2 = 4, d = 0.3 m (MiR200_Formation HEAD).
+gives the closed loop l' = alpha1 (l~ - l), psi' = alpha2 (psi~ - psi) for the offset point.
 
-Heading is internal dynamics (bounded for v_l > 0 and moderate omega_l).
+Target (the paper's: from the rigid transform, no target heading, hence no reversal logic): the
+desired (l~, psi~) are constant, from the follower's reference offset r = (a, b) in the leader frame.
+
+* ``point="center"`` (default, the paper's Eq. 12/21 as in the authors' code, corrected to the
+  leader frame, R6): l, psi are those of the follower's **centre**; l~ = |r|, psi~ = atan2(b, a).
+  The law still uses d (Eq. 2-4), so the linearisation is inexact: the centre obeys
+  l' = alpha1 (l~ - l) - d omega_f sin(gamma) (and the like for psi), i.e. errors of order
+  d omega / alpha in turns. This is the configuration behind the paper's numbers.
+* ``point="offset"`` (Desai's exact form): l, psi of the offset point q_f, and the target offset
+  point is the rigid transform of r + (d, 0), i.e. the slot moved d along the leader heading (the
+  formation's relative yaw is 0). Exact linearisation; the centre then sits on its slot only when
+  the follower's heading equals the leader's.
+
+Guards: |cos gamma| >= ``cos_min`` (sign kept), l >= 1e-3 m, output clamped to the robot's
+(v_max, omega_max). Gains alpha1, alpha2 [1/s]; d [m]. Presets (:data:`LPSI_GAIN_PRESETS`):
+``paper2020`` alpha1 = 2, alpha2 = 7 (MiR200_Formation in April 2020, the paper's era; default),
+``mf_head`` alpha1 = 1, alpha2 = 4 (the repository's later HEAD); d = 0.3 m in both.
+
+The leader's (v, omega) enter unfiltered by default (the paper: "the l-psi control is far less
+susceptible to noise"; the authors' l-psi branch has no filter). Heading is internal dynamics.
 """
 
 from __future__ import annotations
@@ -37,8 +51,13 @@ from formation_env.errors import ConfigError
 from formation_env.kinematics import wrap_angle
 from formation_env.policies.base import BasePolicy
 from formation_env.policies.registry import register
-from formation_env.policies.target_state import Source, TargetStateGenerator, lpsi_coordinates
+from formation_env.policies.target_state import Source, TargetStateGenerator, lpsi_coordinates, rotate
 from formation_env.types import SensorPacket
+
+LPSI_GAIN_PRESETS: dict[str, tuple[float, float]] = {"paper2020": (2.0, 7.0), "mf_head": (1.0, 4.0)}
+"""(alpha1, alpha2) [1/s] by preset: the paper's era (MiR200_Formation 303ad8e/9ee6530) and HEAD."""
+
+LPSI_POINTS = ("center", "offset")
 
 
 def offset_point(pose: np.ndarray, d: float) -> np.ndarray:
@@ -84,17 +103,19 @@ def lpsi_command(
 class LPsiPolicy(BasePolicy):
     """Follower: Desai l-psi control (Recker Eq. 2-5, corrected), from the leader broadcast.
 
-    Blocks (Fig. 2): target-state generation (:class:`TargetStateGenerator`: source I/II; its
-    heading and filtered leader velocity are used) -> state transformation to (l, psi) of the
-    offset point -> l-psi law -> limits. No input filter by default (paper: "the l-psi control is
-    far less susceptible to noise").
+    Blocks (Fig. 2): leader state (pose and (v, omega) from the broadcast, source I/II, optional
+    input filter) -> state transformation to (l, psi) -> l-psi law -> limits. The target (l~, psi~)
+    comes from the rigid transform of the reference offset (module docstring).
 
     Args:
-        alpha1: distance gain [1/s] (default 1).
-        alpha2: bearing gain [1/s] (default 4).
+        alpha1: distance gain [1/s]; ``None`` = the preset's.
+        alpha2: bearing gain [1/s]; ``None`` = the preset's.
+        gains_preset: a key of :data:`LPSI_GAIN_PRESETS` (default ``paper2020``); not together with
+            explicit gains.
         d: offset of the controlled point ahead of the axle [m] (default 0.3, > 0).
+        point: ``center`` (the paper's, default) or ``offset`` (Desai's exact linearisation).
         source: ``actual`` (case I) or ``reference`` (case II).
-        filter_window: moving average over the leader's (v, omega) (1 = none).
+        filter_window_s: moving average over the leader's (v, omega) [s] (0 = none, default).
         cos_min: singularity guard on |cos gamma| (default 0.2).
 
     Without a leader broadcast the follower stops (action 0).
@@ -104,22 +125,37 @@ class LPsiPolicy(BasePolicy):
 
     def __init__(
         self,
-        alpha1: float = 1.0,
-        alpha2: float = 4.0,
+        alpha1: float | None = None,
+        alpha2: float | None = None,
+        gains_preset: str | None = None,
         d: float = 0.3,
+        point: str = "center",
         source: Source = "actual",
-        filter_window: int = 1,
+        filter_window_s: float = 0.0,
         cos_min: float = 0.2,
     ) -> None:
-        for name, value, low in (("alpha1", alpha1, 0.0), ("alpha2", alpha2, 0.0)):
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= low):
+        if gains_preset is not None and (alpha1 is not None or alpha2 is not None):
+            raise ConfigError(
+                f"l-psi: give gains_preset ({gains_preset!r}) or alpha1/alpha2 ({alpha1!r}, {alpha2!r}), not both"
+            )
+        preset = "paper2020" if gains_preset is None else gains_preset
+        if preset not in LPSI_GAIN_PRESETS:
+            raise ConfigError(f"l-psi gains_preset must be one of {sorted(LPSI_GAIN_PRESETS)}, got {preset!r}")
+        a1, a2 = LPSI_GAIN_PRESETS[preset]
+        alpha1 = a1 if alpha1 is None else alpha1
+        alpha2 = a2 if alpha2 is None else alpha2
+        for name, value in (("alpha1", alpha1), ("alpha2", alpha2)):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
                 raise ConfigError(f"l-psi {name} must be a finite number >= 0, got {value!r}")
         if not (isinstance(d, (int, float)) and np.isfinite(d) and d > 0):
             raise ConfigError(f"l-psi d must be a finite number > 0 (exact linearisation needs d != 0), got {d!r}")
         if not (isinstance(cos_min, (int, float)) and 0 < cos_min <= 1):
             raise ConfigError(f"l-psi cos_min must be in (0, 1], got {cos_min!r}")
+        if point not in LPSI_POINTS:
+            raise ConfigError(f"l-psi point must be one of {LPSI_POINTS}, got {point!r}")
         self.alpha1, self.alpha2, self.d, self.cos_min = float(alpha1), float(alpha2), float(d), float(cos_min)
-        self.target = TargetStateGenerator(source, "closed_form", filter_window)
+        self.point = point
+        self.target = TargetStateGenerator(source, "closed_form", filter_window_s)
         self._status: dict[str, Any] = {}
 
     def reset(self, packet: SensorPacket, rng: np.random.Generator) -> None:
@@ -134,8 +170,13 @@ class LPsiPolicy(BasePolicy):
             return self.command(0.0, 0.0, packet)
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         leader = ts.leader_pose
-        q = offset_point(pose, self.d)
-        q_ref = ts.position + self.d * np.array([np.cos(ts.heading), np.sin(ts.heading)])
+        offset = np.asarray(packet.reference_offset, dtype=np.float64)
+        if self.point == "center":
+            q = pose[:2]
+            q_ref = ts.position
+        else:
+            q = offset_point(pose, self.d)
+            q_ref = leader[:2] + rotate(offset + np.array([self.d, 0.0]), leader[2])
         l, psi = lpsi_coordinates(leader, q)
         l_ref, psi_ref = lpsi_coordinates(leader, q_ref)
         gamma = wrap_angle(leader[2] + psi - pose[2])
@@ -151,7 +192,7 @@ class LPsiPolicy(BasePolicy):
             "psi_ref": float(psi_ref),
             "gamma": float(gamma),
             "guarded": bool(abs(np.cos(gamma)) < self.cos_min),
-            **self.target.status(),
+            "target_source": self.target.status()["target_source"],
         }
         return self.command(v, w, packet)
 

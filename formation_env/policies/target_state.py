@@ -10,16 +10,28 @@ forward, y left, [m]) gets its target state from a leader state (p_l, phi_l, v_l
 * Target velocity (Eq. 14): p~' = v_l e(phi_l) + omega_l J R(phi_l) r, i.e. (v_l - omega_l b, omega_l a)
   in the leader frame, J = [[0, -1], [1, 0]].
 * Feed-forward (Eq. 15, corrected R1): v~ = |p~'|, omega~ = (x~' y~'' - y~' x~'') / (x~'^2 + y~'^2).
+  ``numerical`` (default, the paper's route): the curvature formula on the moving-average-filtered
+  target velocity and its backward difference (MiR200_Formation at the paper's time).
   ``closed_form`` evaluates omega~ = omega_l + (u w' - w u') / v~^2 with u = v_l - omega_l b,
   w = omega_l a, u' = a_l - alpha_l b, w' = alpha_l a (a_l, alpha_l: leader tangential and angular
   acceleration; exact for a reference, the backward difference of the filtered (v_l, omega_l) for a
-  measured leader). ``numerical`` applies the
-  curvature formula to the moving-average-filtered target velocity and its backward difference,
-  as the paper does (filter length N = 20, ``filter_window=1`` disables the filter).
-* Reversal: the heading is the direction of p~' or its opposite, whichever is closer to the
-  previous target heading (initially the leader heading); the opposite gives a negative signed
-  speed v~. When |p~'| < ``v_min`` the heading is held and omega~ = 0 (follower at the leader's
-  instantaneous centre of rotation).
+  measured leader).
+* Filter window in **seconds** (``filter_window_s``, default :data:`FILTER_WINDOW_S` = 0.4 s): the
+  authors' code averages the last N = 20 leader-odometry messages, and the leader pose the Recker
+  followers read (``base_pose_ground_truth``, gazebo p3d plugin) is published at 50 Hz: 20 / 50 Hz =
+  0.4 s (seed_facts.md Sec. 1.2, 1.6). The block turns it into N = max(1, round(window / dt))
+  samples of the control step it sees; 0 disables the filter (the paper's case III).
+* Direction (forward or reverse), decided **every step from the current geometry** with hysteresis:
+  alpha = |angle between p~' and the leader's direction of travel| (its heading, turned by pi while
+  the leader reverses). A forward follower switches to reverse when alpha > ``reverse_enter_deg``
+  (default 150 deg: only a slot that moves almost against its leader, i.e. one near or beyond the
+  leader's instantaneous centre of rotation), a reversing one back to forward when
+  alpha < ``reverse_exit_deg`` (default 90 deg). Reverse gives heading atan2(p~') + pi and a
+  negative signed speed v~. The decision never depends on the previous target heading alone, so a
+  follower that reversed once (e.g. while its leader turned in place) drives forward again as soon
+  as its slot moves forward. ``reverse_enter_deg = 180`` disables reversing (the authors' code
+  always heads along p~'; seed_facts.md Sec. 1.2 step 5). When |p~'| < ``v_min`` the heading and
+  direction are held and omega~ = 0 (follower at the leader's instantaneous centre of rotation).
 
 Sources (Recker et al. Fig. 7): ``actual`` (case I) uses the leader's broadcast estimated pose and
 measured velocity; ``reference`` (case II) uses the leader's desired trajectory state known in
@@ -43,6 +55,9 @@ from formation_env.types import SensorPacket
 
 Source = Literal["actual", "reference"]
 FeedForward = Literal["closed_form", "numerical"]
+
+FILTER_WINDOW_S = 0.4
+"""Default moving-average window [s]: N = 20 leader messages at 50 Hz in MiR200_Formation."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -124,6 +139,31 @@ def continuous_heading(
     return heading, signed, held
 
 
+def travel_direction(
+    velocity: np.ndarray,
+    travel_heading: np.ndarray,
+    reversing: np.ndarray,
+    enter: float,
+    exit_: float,
+) -> np.ndarray:
+    """Forward/reverse decision with hysteresis from the current geometry (vectorised).
+
+    Args:
+        velocity: (..., 2) target velocity p~' [m/s].
+        travel_heading: leader's direction of travel [rad] (heading, + pi while it reverses).
+        reversing: bool, the follower's current mode (True = reverse).
+        enter: switch forward -> reverse when the angle exceeds this [rad].
+        exit_: switch reverse -> forward when the angle falls below this [rad] (<= ``enter``).
+
+    Returns:
+        bool array, the new mode (True = reverse).
+    """
+    velocity = np.asarray(velocity, dtype=np.float64)
+    raw = np.arctan2(velocity[..., 1], velocity[..., 0])
+    angle = np.abs(wrap_angle(raw - travel_heading))
+    return np.where(reversing, angle >= exit_, angle > enter)
+
+
 def lpsi_coordinates(leader_pose: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Desai's (l, psi) of a world point seen from the leader: distance [m], bearing in the leader frame [rad].
 
@@ -170,49 +210,71 @@ class TargetStateGenerator:
     Args:
         source: ``actual`` (case I: leader's estimated pose and measured velocity) or
             ``reference`` (case II: leader's desired trajectory state).
-        feedforward: ``closed_form`` (analytic omega~) or ``numerical`` (curvature of the filtered
-            target velocity with a backward-difference acceleration, as in the paper).
-        filter_window: moving-average length N over the leader's velocity input (``numerical``:
-            over the target-velocity vectors; ``closed_form``: over (v_l, omega_l)). 1 = no filter
-            (the paper's case III). Paper/repo: 20.
+        feedforward: ``numerical`` (curvature of the filtered target velocity with a
+            backward-difference acceleration, the paper's route; default) or ``closed_form``.
+        filter_window_s: moving-average window over the leader's velocity input [s] (``numerical``:
+            over the target-velocity vectors; ``closed_form``: over (v_l, omega_l)); 0 = no filter
+            (the paper's case III). Default :data:`FILTER_WINDOW_S` (0.4 s, the authors' code).
         v_min: below this target speed [m/s] the heading is held and omega~ = 0.
         filter_reference: also filter a reference (case II). Default False: the filter is an input
             filter for *measured* leader data; a trajectory known in advance is exact and comes
             with exact derivatives, which is the advantage of case II.
+        reverse_enter_deg, reverse_exit_deg: hysteresis of the forward/reverse decision [deg]
+            (module docstring); 0 < exit <= enter <= 180.
 
     Raises:
-        ConfigError: bad ``source``, ``feedforward``, ``filter_window`` or ``v_min``.
+        ConfigError: a bad parameter, named with its value and rule.
     """
 
     def __init__(
         self,
         source: Source = "actual",
-        feedforward: FeedForward = "closed_form",
-        filter_window: int = 20,
+        feedforward: FeedForward = "numerical",
+        filter_window_s: float = FILTER_WINDOW_S,
         v_min: float = 0.02,
         filter_reference: bool = False,
+        reverse_enter_deg: float = 150.0,
+        reverse_exit_deg: float = 90.0,
     ) -> None:
         if source not in ("actual", "reference"):
             raise ConfigError(f"target source must be 'actual' or 'reference', got {source!r}")
         if feedforward not in ("closed_form", "numerical"):
             raise ConfigError(f"feedforward must be 'closed_form' or 'numerical', got {feedforward!r}")
-        if isinstance(filter_window, bool) or not isinstance(filter_window, (int, np.integer)) or filter_window < 1:
-            raise ConfigError(f"filter_window must be an integer >= 1, got {filter_window!r}")
-        if not (np.isfinite(v_min) and v_min >= 0):
+        if (
+            isinstance(filter_window_s, (bool, np.bool_))
+            or not isinstance(filter_window_s, (int, float, np.integer, np.floating))
+            or not (np.isfinite(filter_window_s) and filter_window_s >= 0)
+        ):
+            raise ConfigError(f"filter_window_s must be a finite number of seconds >= 0, got {filter_window_s!r}")
+        if not (isinstance(v_min, (int, float)) and np.isfinite(v_min) and v_min >= 0):
             raise ConfigError(f"v_min must be a finite number >= 0, got {v_min!r}")
+        for name, value in (("reverse_enter_deg", reverse_enter_deg), ("reverse_exit_deg", reverse_exit_deg)):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and 0 < value <= 180):
+                raise ConfigError(f"{name} must be a number in (0, 180] deg, got {value!r}")
+        if reverse_exit_deg > reverse_enter_deg:
+            raise ConfigError(
+                f"reverse_exit_deg ({reverse_exit_deg!r}) must be <= reverse_enter_deg ({reverse_enter_deg!r})"
+            )
         self.source = source
         self.feedforward = feedforward
-        self.filter_window = int(filter_window)
+        self.filter_window_s = float(filter_window_s)
         self.v_min = float(v_min)
         self.filter_reference = bool(filter_reference)
+        self.reverse_enter = float(np.deg2rad(reverse_enter_deg))
+        self.reverse_exit = float(np.deg2rad(reverse_exit_deg))
         self.reset()
 
+    def window_samples(self, dt: float) -> int:
+        """Moving-average length N [samples] for control step ``dt`` [s]: max(1, round(window / dt))."""
+        return max(1, int(round(self.filter_window_s / dt))) if dt > 0 else 1
+
     def reset(self) -> None:
-        """Forget the filter history and the previous heading."""
-        self._buffer: deque[np.ndarray] = deque(maxlen=self.filter_window)
+        """Forget the filter history, the previous heading and the direction mode."""
+        self._buffer: deque[np.ndarray] | None = None
         self._prev_filtered: np.ndarray | None = None
         self._prev_time: float | None = None
         self._heading: float | None = None
+        self._reversing = False
         self._used_source = "none"
 
     def _leader_state(self, packet: SensorPacket) -> tuple[np.ndarray, float, float, float, float, str] | None:
@@ -248,6 +310,8 @@ class TargetStateGenerator:
         position = rigid_target_position(pose, offset)
         prev_heading = self._heading if self._heading is not None else float(pose[2])
         dt = float(packet.dt) if packet.dt > 0 else 1.0
+        if self._buffer is None:
+            self._buffer = deque(maxlen=self.window_samples(dt))
         if self._prev_time is not None and packet.time > self._prev_time:
             dt = float(packet.time - self._prev_time)
         self._prev_time = float(packet.time)
@@ -271,12 +335,24 @@ class TargetStateGenerator:
             self._prev_filtered = vel
             omega_t = curvature_rate(vel, acc)
             leader_velocity = np.array([v, omega])
-        heading, signed, held = continuous_heading(vel, np.float64(prev_heading), self.v_min)
-        omega_t = 0.0 if bool(held) else float(omega_t)
-        self._heading = float(heading)
+        speed = float(np.hypot(vel[0], vel[1]))
+        held = speed < self.v_min
+        if not held:
+            travel = float(pose[2]) + (np.pi if leader_velocity[0] < -self.v_min else 0.0)
+            self._reversing = bool(
+                travel_direction(vel, np.float64(travel), self._reversing, self.reverse_enter, self.reverse_exit)
+            )
+            raw = float(np.arctan2(vel[1], vel[0]))
+            heading = float(wrap_angle(raw + np.pi)) if self._reversing else raw
+            signed = -speed if self._reversing else speed
+        else:
+            heading = float(prev_heading)
+            signed = float(vel[0] * np.cos(heading) + vel[1] * np.sin(heading))
+        omega_t = 0.0 if held else float(omega_t)
+        self._heading = heading
         return TargetState(
             position=position,
-            heading=float(heading),
+            heading=heading,
             speed=float(signed),
             omega=omega_t,
             leader_pose=pose,
@@ -286,5 +362,5 @@ class TargetStateGenerator:
         )
 
     def status(self) -> dict[str, Any]:
-        """Diagnostics: the source actually used (``actual``, ``reference`` or ``none``)."""
-        return {"target_source": self._used_source}
+        """Diagnostics: the source actually used (``actual``, ``reference`` or ``none``), the direction mode."""
+        return {"target_source": self._used_source, "reversing": self._reversing}

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.policies.base import BasePolicy
-from formation_env.policies.cartesian import body_frame_error, check_gains, kanayama_command
+from formation_env.policies.cartesian import body_frame_error, kanayama_command, resolve_gains
 from formation_env.policies.registry import register
 from formation_env.types import SensorPacket
 
@@ -25,14 +25,17 @@ class TrajectoryLeaderPolicy(BasePolicy):
     """Kanayama tracking of the leader's own reference trajectory.
 
     Args:
-        gains: (k_x [1/s], k_y [1/m^2], k_phi [1/s]); default (7, 12, 1) as the followers.
+        gains: (k_x [1/s], k_y [1/m^2], k_phi [1/s]); ``None`` = the preset's, as the followers.
+        gains_preset: a key of ``CARTESIAN_GAIN_PRESETS`` (default ``paper2020``, (7, 12, 2)).
         scale_heading_gain: original Kanayama omega law (k_phi multiplied by v_ref).
     """
 
     name = "trajectory-leader"
 
-    def __init__(self, gains: Sequence[float] = (7.0, 12.0, 1.0), scale_heading_gain: bool = False) -> None:
-        self.gains = check_gains(gains, 3, "trajectory-leader gains (k_x, k_y, k_phi)")
+    def __init__(
+        self, gains: Sequence[float] | None = None, gains_preset: str | None = None, scale_heading_gain: bool = False
+    ) -> None:
+        self.gains = resolve_gains(gains, gains_preset, "trajectory-leader")
         self.scale_heading_gain = bool(scale_heading_gain)
         self._status: dict[str, Any] = {}
 
