@@ -1,28 +1,36 @@
-"""Reproduce Recker, Heinrich & Raatz (CIRPe 2020): l-psi vs Cartesian formation control.
+"""Reproduce Recker, Heinrich & Raatz (CIRPe 2020), l-psi vs Cartesian formation control, over seeds.
 
-Writes into ``--out`` (default ``outputs/recker2020``):
+Every paper number becomes a distribution over ``--seeds`` seeds (default 10) whose worlds differ:
+each seed draws its own start jitter (``--jitter`` m / deg, default 0.02 m, 1 deg, uniform) and,
+under ``ekf`` / ``odometry``, its own systematic wheel errors, gyro bias and sensor noise. Results
+are mean +- 95 % t-interval over the seeds, beside the paper's value.
 
-* ``fig5_max.png``, ``fig6_mde.png``: 6x6 MAX and MDE matrices [mm] of l-psi and Cartesian control
-  on ``recker2020_lissajous6`` (one Lissajous period), annotated heatmaps like the paper's Fig. 5/6.
-  MDE is reported as RMS, sqrt(mean(Delta l^2)) in mm (the paper's Eq. 26 prints a mean square but
-  tabulates mm; seed fact R8).
-* ``fig7_boxplot.png``: pooled Delta l_ij of all pairs and steps for I (target from the leader's
-  estimated pose, Cartesian with input filter), II (target from the leader's desired trajectory,
-  with filter), III (as I without the input filter), under the EKF pose source (noisy leader
-  velocity), Cartesian control with the closed-form feed-forward whose leader accelerations are
-  differentiated from the (filtered, N = 20) leader velocity.
-* ``odometry_vs_ekf.png``: inter-robot distance drift (mean and max |Delta l_ij| over pairs) over
-  time on the Lissajous with odometry-only and EKF estimates, with collision counts.
-* ``path4_drift.png``: Delta l between robots 1 and 2 (and all pairs) over distance travelled on
-  the ~45.6 m planned path (``recker2020_path4`` with the ``planned`` leader path), EKF and odometry.
-* ``table.md``, ``results.json``: the paper's numbers next to ours, and the settings used.
+The paper's configuration (the default of the policies): gains of the paper's era (``paper2020``:
+Cartesian (7, 12, 2), l-psi alpha1 = 2, alpha2 = 7, d = 0.3 m), numerical feed-forward (curvature
+of the moving-average-filtered target velocity), a 0.4 s filter window (N = 20 leader messages at
+50 Hz in the authors' code) for the Cartesian law and none for l-psi, l-psi measured at the
+follower's centre, the EKF fusing wheel odometry, gyro and lateral accelerometer.
 
-Settings: MiR200 robots, dt = 0.05 s, gains l-psi alpha1 = 1, alpha2 = 4, d = 0.3 m; Cartesian
-(k_x, k_y, k_phi) = (7, 12, 1). Sensor noise: the core's odometry/IMU/EKF defaults
-(formation_env/odometry.py, printed into the table), tuned there so that the fused drift over
-45.6 m is of the paper's order.
+Sections (``--only`` picks some; each writes ``<section>.json`` into ``--out``, ``table.md`` is
+assembled from what exists):
 
-Usage: ``python baselines/reproduce_recker2020.py [--out DIR] [--seeds N] [--quick]``.
+* ``fig56``: MAX and MDE matrices (Fig. 5/6) of both laws on one Lissajous period, ground truth and
+  EKF; heatmaps ``fig5_max[_ekf].png``, ``fig6_mde[_ekf].png`` (seed means, one colour scale).
+  MDE is the RMS of Delta l_ij in mm (seed fact R8).
+* ``fig7``: pooled Delta l_ij of target-state cases I (leader estimate, filter), II (leader
+  reference), III (no input filter) for both laws, ground truth and EKF (``--fig7-cycles`` steps of
+  the Lissajous); box plots ``fig7_boxplot.png``.
+* ``drift``: odometry-only vs EKF on the Lissajous (Cartesian): mean |Delta l| over all pairs
+  against time, seed mean with a 95 % band per source; ``odometry_vs_ekf.png``.
+* ``fig8``: the 4-robot square on the ~45.6 m planned path (EKF, odometry): |Delta l_12| at the
+  end (paper: 78 mm), robot 1's angular velocity and its Delta l to the leader (Fig. 8), and the
+  largest drift-free jump (Delta l minus its 10 s moving mean; paper: 50 mm compensation
+  suffices); ``path4_drift.png``, ``fig8_robot1.png``.
+* ``sensitivity``: what decides the l-psi vs Cartesian ordering: one factor at a time from the
+  paper's configuration (gains, filter window, feed-forward route, pose source, noise scale) on
+  ``--sens-cycles`` steps of the Lissajous over ``--sens-seeds`` seeds.
+
+Usage: ``python baselines/reproduce_recker2020.py [--out DIR] [--seeds N] [--only fig56 fig7 ...]``.
 """
 
 from __future__ import annotations
@@ -46,7 +54,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import formation_env  # noqa: E402
-from formation_env.config import SCENARIO_DIR  # noqa: E402
+from formation_env.progress import Progress  # noqa: E402
 
 # Paper values (Fig. 5 and 6), mm; rows/cols: leader, robot 1..5.
 PAPER_MAX = {
@@ -86,354 +94,417 @@ PAPER_MDE = {
     ],
 }
 LABELS6 = ["leader", "robot 1", "robot 2", "robot 3", "robot 4", "robot 5"]
+LAWS = ("l-psi", "cartesian")
+LISS = "recker2020_lissajous6"
 
-# Policy configurations (the blocks of Fig. 2).
-LAWS = {
-    "l-psi": ("l-psi", {}),
-    "cartesian": ("cartesian", {"feedforward": "closed_form", "filter_window": 20}),
+# target-state cases of Fig. 7 per law (the paper's Cartesian runs I/II with the input filter)
+CASES: dict[str, dict[str, dict[str, Any]]] = {
+    "cartesian": {
+        "I": {"source": "actual"},
+        "II": {"source": "reference"},
+        "III": {"source": "actual", "filter_window_s": 0.0},
+    },
+    "l-psi": {  # the paper's l-psi has no input filter; "III" here is l-psi *with* the 0.4 s filter
+        "I": {"source": "actual"},
+        "II": {"source": "reference"},
+        "III": {"source": "actual", "filter_window_s": 0.4},
+    },
 }
-CASES = {
-    "I": ("cartesian", {"source": "actual", "feedforward": "closed_form", "filter_window": 20}),
-    "II": ("cartesian", {"source": "reference", "feedforward": "closed_form", "filter_window": 20}),
-    "III": ("cartesian", {"source": "actual", "feedforward": "closed_form", "filter_window": 1}),
-}
+# one factor at a time from the paper's configuration: (label, {law: params}, overrides)
+SENSITIVITY: list[tuple[str, dict[str, dict[str, Any]], dict[str, Any]]] = [
+    ("paper configuration", {}, {}),
+    ("later gains (mf_head)", {"l-psi": {"gains_preset": "mf_head"}, "cartesian": {"gains_preset": "mf_head"}}, {}),
+    ("filter window 1.0 s", {"cartesian": {"filter_window_s": 1.0}}, {}),
+    ("no input filter", {"cartesian": {"filter_window_s": 0.0}}, {}),
+    ("closed-form feed-forward", {"cartesian": {"feedforward": "closed_form"}}, {}),
+    ("l-psi at the offset point (Desai exact)", {"l-psi": {"point": "offset"}}, {}),
+    ("pose source ground truth", {}, {"pose_source": "ground_truth"}),
+    ("noise scale 0.5", {}, {"noise_scale": 0.5}),
+    ("noise scale 2", {}, {"noise_scale": 2.0}),
+]
 
 
-def _offdiag_mean(m: np.ndarray) -> float:
-    n = m.shape[0]
-    return float(m[~np.eye(n, dtype=bool)].mean())
+# ------------------------------------------------------------------------------------ helpers
+def ci95(values: Any) -> tuple[float, float]:
+    """(mean, half-width of the 95 % t-interval) over seeds; half-width 0 for a single value."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size < 2:
+        return float(v.mean()), 0.0
+    from scipy import stats
+
+    return float(v.mean()), float(stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size))
 
 
-def run(scenario: Any, law: str, params: dict, seed: int, **overrides: Any) -> Any:
-    """One episode of ``scenario`` with every follower running ``law`` with ``params``."""
-    return formation_env.run_episode(scenario, law, seed=seed, policy_params={law: params}, **overrides)
+def fmt(values: Any, digits: int = 1) -> str:
+    m, h = ci95(values)
+    return f"{m:.{digits}f} +- {h:.{digits}f}"
 
 
-def path4_scenario() -> dict:
-    """``recker2020_path4`` with the ~45.6 m planned path as the leader trajectory (mapping form)."""
-    import yaml
+def offdiag(m: np.ndarray) -> np.ndarray:
+    m = np.asarray(m)
+    return m[~np.eye(m.shape[0], dtype=bool)]
 
-    from formation_env.trajectories import make_trajectory
 
-    spec = yaml.safe_load((SCENARIO_DIR / "recker2020_path4.yaml").read_text())
-    traj = {"type": "planned", "map": "recker_hall", "speed": 0.25}
-    spec.setdefault("task", {})["trajectory"] = traj
-    leader = spec["robots"]["leader"]
-    duration = make_trajectory(traj, np.zeros(3)).duration
-    spec["max_cycles"] = int(np.ceil(duration / float(spec.get("dt", 0.05))))
-    # keep the formation inside the arena: the path spans about 21 m x 20 m from its start
-    leader.setdefault("start", [-10.0, 9.0])
-    if spec.get("arena"):
-        a = spec["arena"]
-        sx, sy = leader["start"]
-        need = (sx - 3.0 >= a["x_min"]) and (sx + 24.0 <= a["x_max"]) and (sy - 23.0 >= a["y_min"])
-        if not need:
-            leader["start"] = [-10.0, 9.0]
-            leader["start_heading_deg"] = 0.0
-    return spec
+def run(scenario: Any, law: str, params: dict, seed: int, jitter: tuple[float, float], **overrides: Any) -> Any:
+    """One episode of ``scenario``, every follower on ``law`` with ``params``, start jitter per seed."""
+    return formation_env.run_episode(
+        scenario,
+        law,
+        seed=seed,
+        policy_params={law: params},
+        start_jitter={"position": jitter[0], "heading_deg": jitter[1]},
+        **overrides,
+    )
+
+
+def pair_values(result: Any) -> np.ndarray:
+    """(T, P) Delta l_ij of all pairs i < j [m]."""
+    pe = result.log.pair_error
+    iu = np.triu_indices(pe.shape[1], 1)
+    return pe[:, iu[0], iu[1]]
 
 
 def heatmaps(mats: dict[str, np.ndarray], paper: dict, title: str, path: Path, vmax: float) -> None:
+    """Ours (seed mean) and the paper's matrices, one colour scale, one colour bar."""
     fig, axes = plt.subplots(2, 2, figsize=(12, 10.5))
-    for col, law in enumerate(("l-psi", "cartesian")):
-        for row, (name, m) in enumerate((("ours", mats[law]), ("paper", np.array(paper[law])))):
+    im = None
+    for col, law in enumerate(LAWS):
+        for row, (name, m) in enumerate((("ours, seed mean", mats[law]), ("paper", np.array(paper[law])))):
             ax = axes[row, col]
             im = ax.imshow(m, cmap="viridis", vmin=0, vmax=vmax)
-            for i in range(m.shape[0]):
-                for j in range(m.shape[1]):
-                    ax.text(
-                        j,
-                        i,
-                        f"{m[i, j]:.1f}",
-                        ha="center",
-                        va="center",
-                        color="white" if m[i, j] < 0.6 * vmax else "black",
-                        fontsize=8,
-                    )
+            for i in range(6):
+                for j in range(6):
+                    color = "white" if m[i, j] < 0.6 * vmax else "black"
+                    ax.text(j, i, f"{m[i, j]:.1f}", ha="center", va="center", color=color, fontsize=8)
             ax.set_xticks(range(6), LABELS6, rotation=45, fontsize=8)
             ax.set_yticks(range(6), LABELS6, fontsize=8)
-            ax.set_title(f"{law} ({name}) [mm], mean {_offdiag_mean(m):.1f}")
-            fig.colorbar(im, ax=ax, fraction=0.046)
+            ax.set_title(f"{law} ({name}) [mm], mean {offdiag(m).mean():.1f}")
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.tight_layout(rect=(0, 0, 0.9, 1))
+    cax = fig.add_axes((0.92, 0.15, 0.02, 0.7))
+    fig.colorbar(im, cax=cax, label="[mm]")
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def pooled_pair_errors(result: Any) -> np.ndarray:
-    pe = result.log.pair_error
-    n = pe.shape[1]
-    iu = np.triu_indices(n, 1)
-    return pe[:, iu[0], iu[1]].ravel()
+# ------------------------------------------------------------------------------------ sections
+def section_fig56(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
+    res: dict[str, Any] = {}
+    for source in ("ground_truth", "ekf"):
+        mats_max, mats_mde, res[source] = {}, {}, {}
+        for law in LAWS:
+            per = []
+            for s in args.seed_list:
+                r = run(LISS, law, {}, s, args.jitter_t, pose_source=source, **args.liss_over)
+                per.append((1e3 * np.asarray(r.metrics["max_matrix"]), 1e3 * np.asarray(r.metrics["mde_matrix"]),
+                            int(r.metrics["robot_collisions"])))
+                bar.update(f"fig56 {source} {law} seed {s}")
+            mx = np.array([p[0] for p in per])
+            md = np.array([p[1] for p in per])
+            mats_max[law], mats_mde[law] = mx.mean(0), md.mean(0)
+            res[source][law] = {
+                "max_peak_mm": [float(m.max()) for m in mx],
+                "max_mean_mm": [float(offdiag(m).mean()) for m in mx],
+                "max_r2_r4_mm": [float(m[2, 4]) for m in mx],
+                "mde_mean_mm": [float(offdiag(m).mean()) for m in md],
+                "mde_peak_mm": [float(m.max()) for m in md],
+                "collisions": [p[2] for p in per],
+                "max_matrix_mean_mm": mats_max[law].round(1).tolist(),
+                "mde_matrix_mean_mm": mats_mde[law].round(1).tolist(),
+            }
+        tag = "" if source == "ground_truth" else "_ekf"
+        vmax_max = max(100.0, float(max(m.max() for m in mats_max.values())))
+        heatmaps(mats_max, PAPER_MAX, f"MAX |Delta l_ij|, Lissajous, pose source {source} (Fig. 5), "
+                 f"{len(args.seed_list)} seeds", out / f"fig5_max{tag}.png", vmax_max)
+        vmax_mde = max(41.0, float(max(m.max() for m in mats_mde.values())))
+        heatmaps(mats_mde, PAPER_MDE, f"MDE (RMS Delta l_ij), Lissajous, pose source {source} (Fig. 6), "
+                 f"{len(args.seed_list)} seeds", out / f"fig6_mde{tag}.png", vmax_mde)
+    return res
 
 
-def pair_stats_over_time(result: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    pe = np.abs(result.log.pair_error)
-    n = pe.shape[1]
-    iu = np.triu_indices(n, 1)
-    vals = pe[:, iu[0], iu[1]]
-    return result.log.time, vals.mean(axis=1), vals.max(axis=1)
+def section_fig7(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
+    res: dict[str, Any] = {}
+    pooled: dict[tuple[str, str, str], np.ndarray] = {}
+    for source in ("ground_truth", "ekf"):
+        res[source] = {}
+        for law in LAWS:
+            res[source][law] = {}
+            for case, params in CASES[law].items():
+                rms, p99, iqr, vals = [], [], [], []
+                for s in args.seed_list:
+                    r = run(LISS, law, params, s, args.jitter_t, pose_source=source, max_cycles=args.fig7_cycles)
+                    v = 1e3 * pair_values(r).ravel()
+                    vals.append(v)
+                    q1, q3 = np.percentile(v, [25, 75])
+                    rms.append(float(np.sqrt(np.mean(v**2))))
+                    p99.append(float(np.percentile(np.abs(v), 99)))
+                    iqr.append(float(q3 - q1))
+                    bar.update(f"fig7 {source} {law} {case} seed {s}")
+                pooled[(source, law, case)] = np.concatenate(vals)
+                res[source][law][case] = {"rms_mm": rms, "p99_abs_mm": p99, "iqr_mm": iqr}
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.8), sharey=True)
+    for ax, (source, law) in zip(axes, [(s, law) for s in ("ground_truth", "ekf") for law in LAWS]):
+        ax.boxplot([pooled[(source, law, c)] for c in ("I", "II", "III")], tick_labels=["I", "II", "III"],
+                   showfliers=False, whis=(1, 99))
+        ax.set_title(f"{law}, {source}", fontsize=10)
+        ax.set_xlabel("case")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("Delta l_ij [mm] (whiskers 1-99 %)")
+    fig.suptitle(f"Pooled Delta l_ij, 6 robots, first {args.fig7_cycles * 0.05:.0f} s of the Lissajous, "
+                 f"{len(args.seed_list)} seeds (Fig. 7). I: leader estimate, II: leader reference, "
+                 "III: Cartesian without / l-psi with the input filter", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "fig7_boxplot.png", dpi=100)
+    plt.close(fig)
+    return res
+
+
+def section_drift(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
+    res: dict[str, Any] = {}
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for source, color in (("odometry", "tab:red"), ("ekf", "tab:blue")):
+        curves, finals, collisions, first = [], [], [], []
+        for s in args.seed_list:
+            r = run(LISS, "cartesian", {}, s, args.jitter_t, pose_source=source, **args.liss_over)
+            mean_abs = np.abs(pair_values(r)).mean(axis=1)
+            curves.append(mean_abs)
+            finals.append(1e3 * float(mean_abs[-1]))
+            collisions.append(int(r.metrics["robot_collisions"]))
+            pos = r.log.true_pose[:, :, :2]
+            gaps = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1) + 1e3 * np.eye(pos.shape[1])
+            close = np.nonzero(gaps.min(axis=(1, 2)) < 0.64)[0]  # MiR200 body width: contact
+            first.append(round(float(r.log.time[close[0]]), 1) if len(close) else None)
+            t = r.log.time
+            bar.update(f"drift {source} seed {s}")
+        n = min(len(c) for c in curves)
+        c = 1e3 * np.array([c[:n] for c in curves])
+        m = c.mean(0)
+        lo, hi = np.percentile(c, [2.5, 97.5], axis=0)
+        ax.plot(t[:n], m, color=color, lw=1.2, label=f"{source}: seed mean")
+        ax.fill_between(t[:n], lo, hi, color=color, alpha=0.2, label=f"{source}: 2.5-97.5 % of seeds")
+        res[source] = {"final_mean_abs_dl_mm": finals, "robot_collisions": collisions, "first_contact_s": first}
+    ax.axvline(0.75 * 209.4, color="gray", ls=":", label="paper: odometry collides after ~3/4")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("mean |Delta l_ij| over the 15 pairs [mm]")
+    ax.set_yscale("log")
+    ax.set_title(f"Inter-robot distance drift, Cartesian, Lissajous, {len(args.seed_list)} seeds")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "odometry_vs_ekf.png", dpi=100)
+    plt.close(fig)
+    return res
+
+
+def path4_scenario() -> str:
+    """The packaged 4-robot square on the ~45.6 m planned path."""
+    return "recker2020_path4"
+
+
+def section_fig8(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
+    res: dict[str, Any] = {}
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig8, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for source, color in (("ekf", "tab:blue"), ("odometry", "tab:red"), ("ground_truth", "black")):
+        d12, jumps, length = [], [], 0.0
+        seeds = args.seed_list if source != "ground_truth" else args.seed_list[:3]
+        for k, s in enumerate(seeds):
+            r = run(path4_scenario(), "cartesian", {}, s, args.jitter_t, pose_source=source, **args.path_over)
+            pose = r.log.true_pose
+            dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pose[:, 0, :2], axis=0), axis=1))])
+            length = float(dist[-1])
+            dl12 = 1e3 * r.log.pair_error[:, 1, 2]
+            tail = max(1, int(5.0 / r.log.dt))
+            d12.append(float(np.mean(np.abs(dl12[-tail:]))))
+            dl1l = 1e3 * r.log.pair_error[:, 0, 1]
+            w = max(1, min(int(10.0 / r.log.dt), len(dl1l) // 3))
+            smooth = np.convolve(dl1l, np.ones(w) / w, mode="same")
+            inner = np.abs(dl1l - smooth)[w : len(dl1l) - w]  # away from the ends of the moving mean
+            jumps.append(float(inner.max()) if inner.size else float("nan"))
+            if k == 0:
+                ax.plot(dist, dl12, color=color, lw=1, label=f"{source}, seed {s}")
+                if source == "ekf":
+                    omega1 = r.log.commands[:, 1, 1]
+                    ax1.plot(r.log.time[: len(omega1)], omega1, color="tab:green", lw=0.8)
+                    ax2.plot(r.log.time, dl1l, color=color, lw=0.8, label="Delta l leader-robot 1")
+                    ax2.plot(r.log.time, smooth, color="gray", lw=0.8, label="10 s moving mean (drift)")
+            bar.update(f"fig8 {source} seed {s}")
+        res[source] = {"final_abs_dl12_mm": d12, "max_drift_free_jump_1L_mm": jumps, "path_length_m": length}
+    ax.axhline(78.0, color="gray", ls=":", label="paper: 78 mm (EKF, after 45.6 m)")
+    ax.axhline(-78.0, color="gray", ls=":")
+    ax.set_xlabel("distance travelled by the leader [m]")
+    ax.set_ylabel("Delta l_12 [mm]")
+    ax.set_yscale("symlog", linthresh=100.0)
+    ax.set_title("Drift between robots 1 and 2, 4-robot square, ~45.6 m planned path (first seed)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "path4_drift.png", dpi=100)
+    plt.close(fig)
+    ax1.set_ylabel("omega robot 1 [rad/s]")
+    ax1.set_title("Robot 1 on the 45.6 m path, EKF, first seed (Fig. 8)")
+    ax1.grid(alpha=0.3)
+    ax2.set_ylabel("Delta l [mm]")
+    ax2.set_xlabel("time [s]")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig8.tight_layout()
+    fig8.savefig(out / "fig8_robot1.png", dpi=100)
+    plt.close(fig8)
+    return res
+
+
+def section_sensitivity(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
+    res: dict[str, Any] = {}
+    seeds = args.seed_list[: args.sens_seeds]
+    for label, params, over in SENSITIVITY:
+        over = {"pose_source": "ekf", **over}
+        row: dict[str, Any] = {}
+        for law in LAWS:
+            row[law] = []
+            for s in seeds:
+                r = run(LISS, law, params.get(law, {}), s, args.jitter_t, max_cycles=args.sens_cycles, **over)
+                row[law].append(1e3 * float(offdiag(np.asarray(r.metrics["mde_matrix"])).mean()))
+                bar.update(f"sens {label} {law} seed {s}")
+        row["ratio"] = [c / lp for c, lp in zip(row["cartesian"], row["l-psi"])]
+        res[label] = row
+    return res
+
+
+SECTIONS = {
+    "fig56": (section_fig56, lambda a: 2 * 2 * len(a.seed_list)),
+    "fig7": (section_fig7, lambda a: 2 * 2 * 3 * len(a.seed_list)),
+    "drift": (section_drift, lambda a: 2 * len(a.seed_list)),
+    "fig8": (section_fig8, lambda a: 2 * len(a.seed_list) + min(3, len(a.seed_list))),
+    "sensitivity": (section_sensitivity, lambda a: len(SENSITIVITY) * 2 * min(a.sens_seeds, len(a.seed_list))),
+}
+
+
+# ------------------------------------------------------------------------------------ table
+def table(out: Path) -> str:
+    def load(name: str) -> dict | None:
+        p = out / f"{name}.json"
+        return json.loads(p.read_text()) if p.exists() else None
+
+    lines = ["# Recker et al. 2020 reproduction (mean +- 95 % t-interval over seeds)", ""]
+    meta = load("meta")
+    if meta:
+        lines += [f"seeds {meta['seeds']}; start jitter {meta['jitter']} (m, deg); {meta['note']}", ""]
+    f56 = load("fig56")
+    if f56:
+        pm = {law: offdiag(np.array(PAPER_MAX[law])) for law in LAWS}
+        pd = {law: offdiag(np.array(PAPER_MDE[law])) for law in LAWS}
+        rows = [
+            ("MAX peak l-psi [mm] (Fig. 5)", 90.5, "l-psi", "max_peak_mm"),
+            ("MAX peak Cartesian [mm] (Fig. 5)", 78.1, "cartesian", "max_peak_mm"),
+            ("MAX robot 2-robot 4 l-psi [mm]", 90.5, "l-psi", "max_r2_r4_mm"),
+            ("MAX robot 2-robot 4 Cartesian [mm]", 78.1, "cartesian", "max_r2_r4_mm"),
+            ("MAX mean l-psi [mm]", pm["l-psi"].mean(), "l-psi", "max_mean_mm"),
+            ("MAX mean Cartesian [mm]", pm["cartesian"].mean(), "cartesian", "max_mean_mm"),
+            ("MDE mean l-psi [mm] (Fig. 6)", pd["l-psi"].mean(), "l-psi", "mde_mean_mm"),
+            ("MDE mean Cartesian [mm] (Fig. 6)", pd["cartesian"].mean(), "cartesian", "mde_mean_mm"),
+        ]
+        lines += ["| quantity | paper | ours, ground truth | ours, EKF |", "|---|---|---|---|"]
+        for label, paper, law, key in rows:
+            lines.append(f"| {label} | {paper:.1f} | {fmt(f56['ground_truth'][law][key])} | "
+                         f"{fmt(f56['ekf'][law][key])} |")
+        ratio = {src: np.array(f56[src]["cartesian"]["mde_mean_mm"]) / np.array(f56[src]["l-psi"]["mde_mean_mm"])
+                 for src in ("ground_truth", "ekf")}
+        lines.append(f"| MDE ratio Cartesian / l-psi | {pd['cartesian'].mean() / pd['l-psi'].mean():.2f} | "
+                     f"{fmt(ratio['ground_truth'], 2)} | {fmt(ratio['ekf'], 2)} |")
+        lines.append(f"| robot-robot collisions (sum l-psi / Cartesian) | 0 / 0 | "
+                     f"{sum(f56['ground_truth']['l-psi']['collisions'])} / "
+                     f"{sum(f56['ground_truth']['cartesian']['collisions'])} | "
+                     f"{sum(f56['ekf']['l-psi']['collisions'])} / {sum(f56['ekf']['cartesian']['collisions'])} |")
+        lines.append("")
+    f7 = load("fig7")
+    if f7:
+        paper7 = {"I": "wider than II", "II": "best", "III": "worst (Cartesian without filter)"}
+        lines += ["| Fig. 7 case | paper | law | RMS GT [mm] | RMS EKF [mm] | 99 % abs GT [mm] | 99 % abs EKF [mm] |",
+                  "|---|---|---|---|---|---|---|"]
+        for law in LAWS:
+            for case in ("I", "II", "III"):
+                g, e = f7["ground_truth"][law][case], f7["ekf"][law][case]
+                lines.append(f"| {case} | {paper7[case] if law == 'cartesian' else '-'} | {law} | {fmt(g['rms_mm'])} | "
+                             f"{fmt(e['rms_mm'])} | {fmt(g['p99_abs_mm'])} | {fmt(e['p99_abs_mm'])} |")
+        lines.append("")
+    dr = load("drift")
+    if dr:
+        lines += ["| Lissajous, Cartesian | paper | final mean abs dl [mm] | seeds with a collision "
+                  "| first contact [s] |", "|---|---|---|---|---|"]
+        for source, paper in (("odometry", "collide after ~3/4 of the period"), ("ekf", "no collision")):
+            v = dr[source]
+            hits = [x for x in v["first_contact_s"] if x is not None]
+            lines.append(f"| {source} | {paper} | {fmt(v['final_mean_abs_dl_mm'])} | "
+                         f"{sum(c > 0 for c in v['robot_collisions'])} / {len(v['robot_collisions'])} | "
+                         f"{fmt(hits) if hits else '-'} |")
+        lines.append("")
+    f8 = load("fig8")
+    if f8:
+        lines += ["| 45.6 m path, 4 robots, Cartesian | paper | abs dl_12 at the end [mm] | "
+                  "largest drift-free jump leader-robot 1 [mm] | length [m] |", "|---|---|---|---|---|"]
+        for source, paper in (("ekf", "78 mm; jumps < 50 mm"), ("odometry", "-"), ("ground_truth", "-")):
+            if source in f8:
+                v = f8[source]
+                lines.append(f"| {source} | {paper} | {fmt(v['final_abs_dl12_mm'])} | "
+                             f"{fmt(v['max_drift_free_jump_1L_mm'])} | {v['path_length_m']:.1f} |")
+        lines.append("")
+    se = load("sensitivity")
+    if se:
+        lines += ["| sensitivity (EKF unless stated, shortened Lissajous) | MDE l-psi [mm] | MDE Cartesian [mm] | "
+                  "ratio Cartesian / l-psi | ordering |", "|---|---|---|---|---|"]
+        for label, row in se.items():
+            m, h = ci95(row["ratio"])
+            order = "Cartesian better" if m + h < 1 else ("l-psi better" if m - h > 1 else "not resolved")
+            lines.append(f"| {label} | {fmt(row['l-psi'])} | {fmt(row['cartesian'])} | {fmt(row['ratio'], 2)} | "
+                         f"{order} |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="outputs/recker2020", help="output directory")
-    ap.add_argument("--seeds", type=int, default=3, help="seeds for the noisy runs (drift statistics)")
+    ap.add_argument("--seeds", type=int, default=10, help="number of seeds (worlds)")
     ap.add_argument("--seed", type=int, default=0, help="first seed")
-    ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test; numbers not comparable)")
+    ap.add_argument("--jitter", type=float, nargs=2, default=(0.02, 1.0),
+                    help="start jitter: position [m], heading [deg]")
+    ap.add_argument("--only", nargs="*", choices=sorted(SECTIONS), help="sections to run (default: all)")
+    ap.add_argument("--cycles", type=int, default=None, help="shorten the Lissajous/path runs to this many steps")
+    ap.add_argument("--fig7-cycles", type=int, default=2100, help="steps of the Lissajous for Fig. 7 (half a period)")
+    ap.add_argument("--sens-cycles", type=int, default=1400, help="steps of the Lissajous for the sensitivity table")
+    ap.add_argument("--sens-seeds", type=int, default=5, help="seeds of the sensitivity table")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--table", action="store_true", help="only assemble table.md from the saved sections")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.table:
+        text = table(out)
+        (out / "table.md").write_text(text + "\n")
+        print(text)
+        return 0
+    args.seed_list = list(range(args.seed, args.seed + max(args.seeds, 1)))
+    args.jitter_t = (float(args.jitter[0]), float(args.jitter[1]))
+    args.liss_over = {"max_cycles": args.cycles} if args.cycles else {}
+    args.path_over = {"max_cycles": args.cycles} if args.cycles else {}
+    if args.cycles:
+        args.fig7_cycles = min(args.fig7_cycles, args.cycles)
+        args.sens_cycles = min(args.sens_cycles, args.cycles)
+    chosen = args.only or list(SECTIONS)
+    note = "full runs" if not args.cycles else f"runs shortened to {args.cycles} steps (not comparable to the paper)"
+    meta = {"seeds": args.seed_list, "jitter": args.jitter_t, "note": note, "fig7_cycles": args.fig7_cycles,
+            "sens_cycles": args.sens_cycles, "sens_seeds": args.sens_seeds}
+    (out / "meta.json").write_text(json.dumps(meta))
+    total = sum(SECTIONS[s][1](args) for s in chosen)
     t0 = time.time()
-    quick = {"max_cycles": 600} if args.quick else {}
-    seeds = list(range(args.seed, args.seed + max(args.seeds, 1)))
-    res: dict[str, Any] = {"settings": {"laws": LAWS, "cases": CASES, "seeds": seeds, "quick": args.quick}}
-    try:
-        import dataclasses
-
-        from formation_env.odometry import OdometryParams
-
-        res["settings"]["odometry_defaults"] = {
-            f.name: f.default
-            for f in dataclasses.fields(OdometryParams)
-            if isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
-        }
-    except Exception as exc:  # pragma: no cover - informative only
-        res["settings"]["odometry_defaults"] = f"unavailable: {exc}"
-
-    # ---------------------------------------------------------------- Fig. 5/6
-    fig56: dict[str, dict[str, Any]] = {}
-    for source in ("ground_truth", "ekf"):
-        mats_max, mats_mde, summary = {}, {}, {}
-        for law, (name, params) in LAWS.items():
-            per_seed = [
-                run("recker2020_lissajous6", name, params, s, pose_source=source, **quick)
-                for s in (seeds if source != "ground_truth" else seeds[:1])
-            ]
-            mats_max[law] = 1e3 * np.mean([np.asarray(r.metrics["max_matrix"]) for r in per_seed], axis=0)
-            mats_mde[law] = 1e3 * np.mean([np.asarray(r.metrics["mde_matrix"]) for r in per_seed], axis=0)
-            summary[law] = {
-                "max_mean_mm": _offdiag_mean(mats_max[law]),
-                "max_peak_mm": float(mats_max[law].max()),
-                "mde_mean_mm": _offdiag_mean(mats_mde[law]),
-                "mde_peak_mm": float(mats_mde[law].max()),
-                "collisions": int(np.sum([r.metrics["robot_collisions"] for r in per_seed])),
-                "max_matrix_mm": mats_max[law].round(1).tolist(),
-                "mde_matrix_mm": mats_mde[law].round(1).tolist(),
-            }
-        fig56[source] = summary
-        tag = "" if source == "ground_truth" else "_ekf"
-        heatmaps(
-            mats_max,
-            PAPER_MAX,
-            f"MAX |Delta l_ij| on the Lissajous, pose source {source} (Fig. 5)",
-            out / f"fig5_max{tag}.png",
-            vmax=100.0,
-        )
-        heatmaps(
-            mats_mde,
-            PAPER_MDE,
-            f"MDE (RMS Delta l_ij) on the Lissajous, pose source {source} (Fig. 6)",
-            out / f"fig6_mde{tag}.png",
-            vmax=max(25.0, float(max(m.max() for m in mats_mde.values()))),
-        )
-    res["fig56"] = fig56
-
-    # ---------------------------------------------------------------- Fig. 7
-    fig7 = {}
-    pooled = {}
-    for case, (name, params) in CASES.items():
-        vals = [
-            pooled_pair_errors(run("recker2020_lissajous6", name, params, s, pose_source="ekf", **quick)) for s in seeds
-        ]
-        v = 1e3 * np.concatenate(vals)
-        pooled[case] = v
-        q1, med, q3 = np.percentile(v, [25, 50, 75])
-        fig7[case] = {
-            "median_mm": float(med),
-            "iqr_mm": float(q3 - q1),
-            "rms_mm": float(np.sqrt(np.mean(v**2))),
-            "p1_mm": float(np.percentile(v, 1)),
-            "p99_mm": float(np.percentile(v, 99)),
-        }
-    res["fig7"] = fig7
-    fig, ax = plt.subplots(figsize=(6, 5))
-    ax.boxplot([pooled[c] for c in CASES], tick_labels=list(CASES), showfliers=True, flierprops={"markersize": 1})
-    ax.set_ylabel("Delta l_ij [mm]")
-    ax.set_title(
-        "Pooled Delta l_ij, 6 robots, Lissajous, EKF (Fig. 7)\n"
-        "I: leader estimate, II: leader reference, III: no input filter"
-    )
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig7_boxplot.png", dpi=110)
-    plt.close(fig)
-
-    # ---------------------------------------------------------------- odometry vs EKF (Lissajous)
-    name, params = LAWS["cartesian"]
-    drift = {}
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for source, color in (("odometry", "tab:red"), ("ekf", "tab:blue")):
-        finals, collisions, first_hits = [], [], []
-        for k, s in enumerate(seeds):
-            r = run("recker2020_lissajous6", name, params, s, pose_source=source, **quick)
-            t, mean_err, max_err = pair_stats_over_time(r)
-            finals.append(float(mean_err[-1]))
-            collisions.append(int(r.metrics["robot_collisions"]))
-            # first time two robot centres are closer than the MiR200 body width (0.64 m): contact
-            pos = r.log.true_pose[:, :, :2]
-            dmin = np.min(
-                np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1) + 1e3 * np.eye(pos.shape[1]),
-                axis=(1, 2),
-            )
-            close = np.nonzero(dmin < 0.64)[0]
-            first_hits.append(round(float(r.log.time[close[0]]), 1) if len(close) else None)
-            ax.plot(t, 1e3 * mean_err, color=color, alpha=0.8, lw=1, label=f"{source} mean |dl|" if k == 0 else None)
-            ax.plot(
-                t,
-                1e3 * max_err,
-                color=color,
-                alpha=0.4,
-                lw=0.8,
-                ls="--",
-                label=f"{source} max |dl|" if k == 0 else None,
-            )
-        drift[source] = {
-            "final_mean_abs_dl_mm": 1e3 * float(np.mean(finals)),
-            "robot_collisions": collisions,
-            "first_collision_s": first_hits,
-            "duration_s": float(t[-1]),
-        }
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("|Delta l_ij| [mm]")
-    ax.set_yscale("log")
-    ax.set_title("Inter-robot distance drift, Cartesian control, Lissajous (6 robots)")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "odometry_vs_ekf.png", dpi=110)
-    plt.close(fig)
-    res["lissajous_drift"] = drift
-
-    # ---------------------------------------------------------------- 45.6 m path
-    scen = path4_scenario()
-    if args.quick:
-        scen["max_cycles"] = 600
-    path = {}
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for source, color in (("ekf", "tab:blue"), ("odometry", "tab:red"), ("ground_truth", "black")):
-        finals12, finals_all = [], []
-        for k, s in enumerate(seeds if source != "ground_truth" else seeds[:1]):
-            r = run(scen, "cartesian", {"feedforward": "closed_form", "filter_window": 20}, s, pose_source=source)
-            pose = r.log.true_pose
-            dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pose[:, 0, :2], axis=0), axis=1))])
-            dl12 = r.log.pair_error[:, 1, 2]
-            tail = max(1, int(5.0 / r.log.dt))
-            finals12.append(float(np.mean(np.abs(dl12[-tail:]))))
-            pe = np.abs(r.log.pair_error)
-            iu = np.triu_indices(pe.shape[1], 1)
-            finals_all.append(float(np.mean(pe[-tail:, iu[0], iu[1]])))
-            ax.plot(dist, 1e3 * dl12, color=color, lw=1, alpha=0.8, label=f"{source}, robots 1-2" if k == 0 else None)
-        path[source] = {
-            "final_abs_dl12_mm": 1e3 * float(np.mean(finals12)),
-            "final_abs_dl12_mm_per_seed": [round(1e3 * f, 1) for f in finals12],
-            "final_mean_abs_dl_all_pairs_mm": 1e3 * float(np.mean(finals_all)),
-            "path_length_m": float(dist[-1]),
-        }
-    ax.axhline(78.0, color="gray", ls=":", label="paper: 78 mm (EKF, after 45.6 m)")
-    ax.axhline(-78.0, color="gray", ls=":")
-    ax.set_xlabel("distance travelled by the leader [m]")
-    ax.set_ylabel("Delta l_12 [mm]")
-    ax.set_title("Drift between robots 1 and 2, 4-robot square, planned ~45.6 m path")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "path4_drift.png", dpi=110)
-    plt.close(fig)
-    res["path4"] = path
-
-    # ---------------------------------------------------------------- table
-    gt = fig56["ground_truth"]
-    ek = fig56["ekf"]
-    rows = [
-        ("MAX peak l-psi [mm] (Fig. 5)", 90.5, gt["l-psi"]["max_peak_mm"], ek["l-psi"]["max_peak_mm"]),
-        ("MAX peak Cartesian [mm] (Fig. 5)", 78.1, gt["cartesian"]["max_peak_mm"], ek["cartesian"]["max_peak_mm"]),
-        (
-            "MAX mean l-psi [mm]",
-            _offdiag_mean(np.array(PAPER_MAX["l-psi"])),
-            gt["l-psi"]["max_mean_mm"],
-            ek["l-psi"]["max_mean_mm"],
-        ),
-        (
-            "MAX mean Cartesian [mm]",
-            _offdiag_mean(np.array(PAPER_MAX["cartesian"])),
-            gt["cartesian"]["max_mean_mm"],
-            ek["cartesian"]["max_mean_mm"],
-        ),
-        (
-            "MDE mean l-psi [mm] (Fig. 6)",
-            _offdiag_mean(np.array(PAPER_MDE["l-psi"])),
-            gt["l-psi"]["mde_mean_mm"],
-            ek["l-psi"]["mde_mean_mm"],
-        ),
-        (
-            "MDE mean Cartesian [mm] (Fig. 6)",
-            _offdiag_mean(np.array(PAPER_MDE["cartesian"])),
-            gt["cartesian"]["mde_mean_mm"],
-            ek["cartesian"]["mde_mean_mm"],
-        ),
-        (
-            "MDE ratio Cartesian / l-psi",
-            _offdiag_mean(np.array(PAPER_MDE["cartesian"])) / _offdiag_mean(np.array(PAPER_MDE["l-psi"])),
-            gt["cartesian"]["mde_mean_mm"] / gt["l-psi"]["mde_mean_mm"],
-            ek["cartesian"]["mde_mean_mm"] / ek["l-psi"]["mde_mean_mm"],
-        ),
-    ]
-    lines = [
-        "# Recker et al. 2020 reproduction",
-        "",
-        f"seeds {seeds}; quick={args.quick}; wall time {time.time() - t0:.0f} s",
-        "",
-        "| quantity | paper | ours (ground truth) | ours (EKF) |",
-        "|---|---|---|---|",
-    ]
-    lines += [f"| {a} | {b:.2f} | {c:.2f} | {d:.2f} |" for a, b, c, d in rows]
-    lines += [
-        "",
-        "| Fig. 7 case (EKF) | paper | ours median [mm] | IQR [mm] | RMS [mm] |",
-        "|---|---|---|---|---|",
-    ]
-    paper7 = {"I": "wider than II", "II": "best", "III": "worst (no input filter)"}
-    lines += [
-        f"| {c} | {paper7[c]} | {fig7[c]['median_mm']:.1f} | {fig7[c]['iqr_mm']:.1f} | {fig7[c]['rms_mm']:.1f} |"
-        for c in CASES
-    ]
-    lines += [
-        "",
-        "| Lissajous, Cartesian | paper | ours final mean abs dl [mm] | robot collisions per seed "
-        "| first contact [s] |",
-        "|---|---|---|---|---|",
-        "| odometry only | collide after ~3/4 of the period | "
-        f"{drift['odometry']['final_mean_abs_dl_mm']:.1f} | "
-        f"{drift['odometry']['robot_collisions']} | {drift['odometry']['first_collision_s']} |",
-        f"| EKF | no collision | {drift['ekf']['final_mean_abs_dl_mm']:.1f} | {drift['ekf']['robot_collisions']} | "
-        f"{drift['ekf']['first_collision_s']} |",
-        "",
-        "| 45.6 m path, 4 robots | paper | ours abs dl_12 at the end [mm] (per seed) | all pairs [mm] | length [m] |",
-        "|---|---|---|---|---|",
-    ]
-    paper_path = {"ekf": "78 mm", "odometry": "-", "ground_truth": "-"}
-    for source, v in path.items():
-        lines.append(
-            f"| {source} | {paper_path[source]} | {v['final_abs_dl12_mm']:.1f} "
-            f"({v['final_abs_dl12_mm_per_seed']}) | {v['final_mean_abs_dl_all_pairs_mm']:.1f} | "
-            f"{v['path_length_m']:.1f} |"
-        )
-    lines += ["", "Noise model (formation_env.odometry defaults):", "", f"`{res['settings']['odometry_defaults']}`"]
-    table = "\n".join(lines)
-    (out / "table.md").write_text(table + "\n")
-    (out / "results.json").write_text(json.dumps(res, indent=1, default=str))
-    print(table)
+    with Progress(total, enabled=not args.no_progress, desc="recker2020", unit="episode") as bar:
+        for name in chosen:
+            res = SECTIONS[name][0](args, out, bar)
+            (out / f"{name}.json").write_text(json.dumps(res, indent=1))
+    text = table(out) + f"\nwall time of this call {time.time() - t0:.0f} s\n"
+    (out / "table.md").write_text(text)
+    print(text)
     return 0
 
 

@@ -82,7 +82,7 @@ def test_exact_feedforward_tracks_lissajous_to_the_millimetre():
     traj = Lissajous(np.zeros(3))
     offset = (1.0, -1.5)
     start = np.array([*rigid_target_position(np.zeros(3), np.array(offset)), 0.0])
-    _, poses, slots = follow_trajectory(make("cartesian", filter_window=1), traj, offset, start, 100.0)
+    _, poses, slots = follow_trajectory(make("cartesian", feedforward="closed_form", filter_window_s=0.0), traj, offset, start, 100.0)
     assert np.max(np.linalg.norm(poses[:, :2] - slots, axis=1)) < 0.002
 
 
@@ -92,11 +92,11 @@ def test_input_filter_helps_numerical_feedforward_under_noisy_leader_velocity():
     offset = (1.0, -1.5)
     start = np.array([*rigid_target_position(np.zeros(3), np.array(offset)), 0.0])
     rms = {}
-    for n in (1, 20):
-        pol = make("cartesian", feedforward="numerical", filter_window=n)
+    for n in (0.0, 1.0):
+        pol = make("cartesian", feedforward="numerical", filter_window_s=n)
         _, poses, slots = follow_trajectory(pol, traj, offset, start, 60.0, leader_noise=0.02, seed=1)
         rms[n] = np.sqrt(np.mean(np.sum((poses[:, :2] - slots) ** 2, axis=1)))
-    assert rms[20] < rms[1]
+    assert rms[1.0] < rms[0.0]
 
 
 def test_trajectory_leader_tracks_its_reference():
@@ -166,7 +166,7 @@ def _random_packet(rng):
     "name,kw",
     [
         ("cartesian", {}),
-        ("cartesian", {"feedforward": "numerical", "filter_window": 1}),
+        ("cartesian", {"feedforward": "numerical", "filter_window_s": 0.0}),
         ("cartesian", {"source": "reference"}),
         ("l-psi", {}),
         ("l-psi", {"source": "reference"}),
@@ -194,7 +194,9 @@ def test_every_packet_gives_finite_action_in_space(name, kw):
         {"gains": (7.0, 12.0)},
         {"gains": (7.0, -1.0, 1.0)},
         {"gains": "abc"},
-        {"filter_window": 0},
+        {"filter_window_s": -1.0},
+        {"gains": (7.0, 12.0, 1.0), "gains_preset": "paper2020"},
+        {"gains_preset": "nope"},
         {"feedforward": "magic"},
     ],
 )

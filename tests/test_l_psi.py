@@ -78,7 +78,12 @@ def test_follower_behind_straight_leader_hand_value():
     a = pol.act(pk)
     np.testing.assert_allclose(a, [0.3, 0.0], atol=1e-6)
     st = pol.status()
-    assert st["l"] == pytest.approx(1.2) and abs(wrap_angle(st["psi"] - np.pi)) < 1e-9
+    assert st["l"] == pytest.approx(1.5) and abs(wrap_angle(st["psi"] - np.pi)) < 1e-9  # the centre (paper)
+    assert st["l_ref"] == pytest.approx(1.5)
+    off = LPsiPolicy(point="offset")  # Desai: offset point 0.3 m ahead, its target the slot moved 0.3 m
+    off.reset(pk, np.random.default_rng(0))
+    np.testing.assert_allclose(off.act(pk), [0.3, 0.0], atol=1e-6)
+    assert off.status()["l"] == pytest.approx(1.2) and off.status()["l_ref"] == pytest.approx(1.2)
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -123,7 +128,8 @@ def test_no_broadcast_stops():
 
 
 @pytest.mark.parametrize(
-    "kw", [{"d": 0.0}, {"d": -0.3}, {"alpha1": -1.0}, {"alpha2": float("nan")}, {"cos_min": 0.0}, {"source": "future"}]
+    "kw", [{"d": 0.0}, {"d": -0.3}, {"alpha1": -1.0}, {"alpha2": float("nan")}, {"cos_min": 0.0}, {"source": "future"},
+           {"point": "tip"}, {"gains_preset": "x"}, {"gains_preset": "mf_head", "alpha1": 1.0}]
 )
 def test_bad_parameters_raise(kw):
     with pytest.raises(ConfigError):

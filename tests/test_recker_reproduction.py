@@ -75,7 +75,7 @@ def test_fig7_reference_and_input_filter_under_ekf():
     for case, params in {
         "I": {"source": "actual"},
         "II": {"source": "reference"},
-        "III": {"source": "actual", "filter_window": 1},
+        "III": {"source": "actual", "filter_window_s": 0.0},
     }.items():
         vals = []
         for seed in (0, 1):

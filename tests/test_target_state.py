@@ -213,7 +213,7 @@ def test_lpsi_coordinates_leader_frame():
 # ------------------------------------------------------------------------------ block
 def test_block_sources_and_passing_through_the_icr():
     """Follower at (0, -2) while the leader turns right on R = 2 m: speed passes 0, heading stays continuous."""
-    gen = TargetStateGenerator(source="reference", feedforward="closed_form", filter_window=1)
+    gen = TargetStateGenerator(source="reference", feedforward="closed_form", filter_window_s=0.0)
     headings, speeds = [], []
     for k, omega in enumerate(np.linspace(-0.05, -0.25, 41)):  # R = v/omega passes 2 m at omega = -0.15
         ref = TrajectoryState(
@@ -249,7 +249,7 @@ def test_block_actual_uses_broadcast_and_falls_back():
 
 
 def test_moving_average_filter_window():
-    gen = TargetStateGenerator(source="actual", feedforward="closed_form", filter_window=4)
+    gen = TargetStateGenerator(source="actual", feedforward="closed_form", filter_window_s=0.2)
     for k, v in enumerate([0.4, 0.0, 0.0, 0.0, 0.0]):
         ts = gen.update(make_packet(np.zeros(3), (-1.0, 0.0), np.zeros(3), (v, 0.0), time=0.05 * k))
         expected = 0.4 / min(k + 1, 4) if k < 4 else 0.0
@@ -259,8 +259,8 @@ def test_moving_average_filter_window():
 def test_numerical_feedforward_matches_closed_form_on_smooth_motion():
     traj = Lissajous(np.zeros(3))
     offset = np.array([1.0, -1.5])
-    num = TargetStateGenerator("actual", "numerical", filter_window=1)
-    cf = TargetStateGenerator("reference", "closed_form", filter_window=1)
+    num = TargetStateGenerator("actual", "numerical", filter_window_s=0.0)
+    cf = TargetStateGenerator("reference", "closed_form", filter_window_s=0.0)
     s = traj.states(np.arange(0, 60, 0.05))
     errs = []
     for k in range(len(s["speed"])):
@@ -274,7 +274,7 @@ def test_numerical_feedforward_matches_closed_form_on_smooth_motion():
 
 
 @pytest.mark.parametrize(
-    "kw", [{"source": "x"}, {"feedforward": "spline"}, {"filter_window": 0}, {"filter_window": 2.5}, {"v_min": -1.0}]
+    "kw", [{"source": "x"}, {"feedforward": "spline"}, {"filter_window_s": -0.1}, {"filter_window_s": float("inf")}, {"filter_window_s": True}, {"v_min": -1.0}]
 )
 def test_bad_parameters_raise(kw):
     with pytest.raises(ConfigError):
