@@ -17,6 +17,14 @@ TRUTH AND SENSOR MODEL (one call of :func:`step_estimator` = one control step of
   ``kappa = min(1, |omega| / slip_omega_ref + |dv/dt| / slip_accel_ref + |domega/dt| / slip_alpha_ref)``
   (0 when driving straight at constant speed, 1 in hard turns or under hard acceleration; dv, domega
   are the jumps from the previous executed command). All wheel noises are white, per sample (step).
+* Slip that moves the robot (``slip_moves_robot``, off by default; on in the Recker scenarios): the
+  slip then acts on the **body** instead of the encoders. The body moves with
+  ``(v (1 + k n_v), omega (1 + k n_w))``, k = slip_std * kappa, relative to the (v, omega) its wheels
+  executed (:func:`body_velocity`, 2 extra standard normals per robot per step, drawn by the world
+  only when some robot has the flag); the encoders see the wheels with their white noise only; the
+  gyro and accelerometer see the body; the EKF's wheel-measurement variance still contains the slip
+  (it is what separates wheel odometry from the body's motion). The controllers must then correct
+  real position errors, not only estimation errors.
 * Odometry converts the measured wheel speeds with the *nominal* radius/track into a measured
   (v, omega) (``velocity_estimate``) and integrates it along the exact arc (``odom_pose``).
 * Gyro: ``omega_true + bias + n * gyro_noise_std / sqrt(dt)``. ``gyro_noise_std`` is a white-noise
@@ -195,6 +203,7 @@ class OdometryParams:
         ekf_initial_cov: (5,) initial EKF variances of (x, y, theta, v, omega); the bias starts
             with ``max(gyro_bias_std**2, 1e-12)``.
         ekf_use_accel: also fuse the lateral accelerometer (h = v * omega).
+        slip_moves_robot: slip perturbs the true body motion instead of the encoder readings.
         ekf_wheel_var: (2,) extra variance the EKF adds to the wheel-odometry (v [m^2/s^2],
             omega [rad^2/s^2]) measurements, like robot_localization's odometry twist covariance
             (the MiR publishes 1e3 for the yaw rate, i.e. heading from the gyro alone). Filter tuning,
@@ -220,6 +229,7 @@ class OdometryParams:
     ekf_initial_cov: tuple[float, ...] = (1e-9, 1e-9, 1e-9, 1.0, 1.0)
     ekf_use_accel: bool = False
     ekf_wheel_var: tuple[float, ...] = (0.0, 0.0)
+    slip_moves_robot: bool = False
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -266,6 +276,9 @@ class OdometryParams:
         if not isinstance(self.ekf_use_accel, (bool, np.bool_)):
             raise ConfigError(f"odometry.ekf_use_accel: {self.ekf_use_accel!r} must be a bool")
         set_(self, "ekf_use_accel", bool(self.ekf_use_accel))
+        if not isinstance(self.slip_moves_robot, (bool, np.bool_)):
+            raise ConfigError(f"odometry.slip_moves_robot: {self.slip_moves_robot!r} must be a bool")
+        set_(self, "slip_moves_robot", bool(self.slip_moves_robot))
         set_(self, "_cache", {})
 
     @property
@@ -327,6 +340,7 @@ class OdometryParams:
         c[:, ek.C_HH] = hh
         c[:, ek.C_HG] = hg
         c[:, ek.C_GG] = gg
+        c[:, ek.C_SLIP_BODY] = 1.0 if self.slip_moves_robot else 0.0
         if len(self._cache) > 8:
             self._cache.clear()
         self._cache[dt] = c
@@ -427,6 +441,30 @@ def init_estimator(params: OdometryParams, true_pose: np.ndarray, rng: np.random
     )
 
 
+def body_velocity(
+    params: OdometryParams, velocity: np.ndarray, prev_velocity: np.ndarray, dt: float, rng: np.random.Generator
+) -> np.ndarray:
+    """The body's true (v, omega) when slip moves the robot (``params.slip_moves_robot``).
+
+    Args:
+        params: error model (slip_std and the slip intensity references).
+        velocity: (B, N, 2) (v [m/s], omega [rad/s]) the wheels executed this step.
+        prev_velocity: (B, N, 2) the one of the previous step.
+        dt: step length [s].
+        rng: source of exactly B * N * 2 standard normals (one call).
+
+    Returns:
+        (B, N, 2) ``velocity * (1 + slip_std * kappa * n)``, kappa the slip intensity of the module
+        docstring (the same formula the encoder model uses).
+    """
+    velocity = np.asarray(velocity, dtype=np.float64)
+    dv = np.abs(velocity - prev_velocity) / dt
+    intensity = np.abs(velocity[..., 1]) / params.slip_omega_ref + dv[..., 0] / params.slip_accel_ref
+    intensity = intensity + dv[..., 1] / params.slip_alpha_ref
+    k = params.slip_std * np.minimum(intensity, 1.0)
+    return velocity * (1.0 + k[..., None] * rng.standard_normal(velocity.shape))
+
+
 def step_estimator(
     params: OdometryParams,
     state: EstimatorState,
@@ -435,6 +473,7 @@ def step_estimator(
     true_pose: np.ndarray,
     dt: float,
     rng: np.random.Generator,
+    body_true_velocity: np.ndarray | None = None,
 ) -> EstimatorState:
     """Advance every robot's sensors, odometry and EKF by one step (model: module docstring).
 
@@ -446,6 +485,8 @@ def step_estimator(
         true_pose: (B, N, 3) true pose after the step (used by the ``ground_truth`` source).
         dt: step length [s] (> 0).
         rng: source of exactly B * N * 8 standard normals per call (one call).
+        body_true_velocity: (B, N, 2) the body's true (v, omega) when slip moves the robot
+            (:func:`body_velocity`); ``None`` = ``true_velocity``.
 
     Returns:
         The new :class:`EstimatorState`.
@@ -464,12 +505,17 @@ def step_estimator(
     bias, estimate, velocity, imu = np.empty(shape), np.empty(shapes[1]), np.empty(shapes[0]), np.empty(shapes[1])
     try:  # the kernel checks every shape (it returns False, writing nothing, if one is wrong)
         ok = ek.step_estimators(
-            consts, noise, true_velocity, prev_true_velocity, true_pose, state.odom_pose, state.ekf_mean,
+            consts, noise, true_velocity, true_velocity if body_true_velocity is None else body_true_velocity,
+            prev_true_velocity, true_pose, state.odom_pose, state.ekf_mean,
             state.ekf_cov, state.gyro_bias, state.wheel_map, odom, mean, cov, bias, estimate, velocity, imu,
         )
     except numba.core.errors.TypingError:  # wrong number of dimensions, or not real-valued arrays
         ok = False
     if not ok:
+        if body_true_velocity is not None and np.shape(body_true_velocity) != shapes[0]:
+            raise ConfigError(
+                f"step_estimator.body_true_velocity: shape {np.shape(body_true_velocity)}, expected {shapes[0]}"
+            )
         _raise_shape_error(params, state, prev_true_velocity, true_pose)
     # EstimatorState(...) without the frozen dataclass's per-field object.__setattr__ (a hot path at B = 1)
     new = _new_object(EstimatorState)

@@ -605,7 +605,17 @@ def step_world(params: WorldParams, state: WorldState, actions: np.ndarray, rng:
     motion.advance(np.ascontiguousarray(actions, dtype=np.float64), state.command, state.pose, params.motion_limits,
                    params.body, dt, command, pose, boxes)
     step = state.step + 1
-    estimator = odometry.step_estimator(params.odometry, state.estimator, command, state.command, pose, dt, rng)
+    body_velocity = None
+    if params.odometry.slip_moves_robot:  # slip moves the true robot: re-integrate the body (odometry.py)
+        body_velocity = odometry.body_velocity(params.odometry, command, state.command, dt, rng)
+        flat = np.ascontiguousarray(state.pose.reshape(-1, 3))
+        moved = np.empty_like(flat)
+        motion.integrate_arcs(flat, np.ascontiguousarray(body_velocity[..., 0].ravel()),
+                              np.ascontiguousarray(body_velocity[..., 1].ravel()), dt, moved)
+        pose = moved.reshape(pose.shape)
+        motion.body_boxes(pose, params.body, boxes)
+    estimator = odometry.step_estimator(params.odometry, state.estimator, command, state.command, pose, dt, rng,
+                                        body_velocity)
     # the arrays are built here with the shapes and dtypes the checks of clearances/sense require
     obstacle_gap, robot_gap, obstacle_hit, robot_hit = geometry.clearances_checked(boxes, state.scene)
     ranges, fired, true_ranges = sonar.sense_checked(params.sonar, pose, boxes, state.scene, step, dt, rng,

@@ -42,7 +42,8 @@ C_R_OVER_B = 27  # r / b (nominal)
 C_HH = 28  # (r/2)^2 [m^2]
 C_HG = 29  # (r/2) (r/b) [m]
 C_GG = 30  # (r/b)^2
-N_CONST = 31
+C_SLIP_BODY = 31  # 1.0: slip moves the body (u_body), the encoders see the wheels without it
+N_CONST = 32
 
 
 @jit
@@ -50,6 +51,7 @@ def step_estimators(
     consts: np.ndarray,
     noise: np.ndarray,
     u: np.ndarray,
+    u_body: np.ndarray,
     u_prev: np.ndarray,
     true_pose: np.ndarray,
     odom: np.ndarray,
@@ -69,12 +71,16 @@ def step_estimators(
 
     Inputs: consts (N, N_CONST) packed constants (layout ``C_*``); noise (B, N, 8) standard normals
     (wheel rel left/right, wheel abs left/right, bias walk, gyro, accel x, accel y); u, u_prev
-    (B, N, 2) executed (v, omega) this and the previous step; true_pose, odom (B, N, 3); x (B, N, 6)
+    (B, N, 2) executed (v, omega) of the wheels this and the previous step; u_body (B, N, 2) the
+    body's true (v, omega) this step (``u`` itself unless slip moves the body, ``C_SLIP_BODY``);
+    true_pose, odom (B, N, 3); x (B, N, 6)
     and p (B, N, 6, 6) EKF prior; bias (B, N) true gyro bias; wheel_map (B, N, 2, 2). Outputs
     (written): odom_out, est_out, imu_out (B, N, 3); x_out (B, N, 6); p_out (B, N, 6, 6);
     bias_out (B, N); vel_out (B, N, 2).
     """
     nb, n = u.shape[0], u.shape[1]
+    if not _dims3(u_body, nb, n, 2):
+        return False
     if not _shapes_ok(nb, n, consts, noise, u, u_prev, true_pose, odom, x, p, bias, wheel_map, odom_out, x_out,
                       p_out, bias_out, est_out, vel_out, imu_out):
         return False
@@ -102,16 +108,19 @@ def step_estimators(
             if kappa > c[C_SLIP_MAX]:
                 kappa = c[C_SLIP_MAX]
             s2 = kappa * kappa + c[C_REL2]
-            srel = math.sqrt(s2)
+            # the EKF's R keeps the slip variance either way: slip separates wheel odometry from the body
+            srel = math.sqrt(c[C_REL2]) if c[C_SLIP_BODY] != 0.0 else math.sqrt(s2)
             wm = wheel_map[b, i]
             phl = (v * wm[0, 0] + om * wm[1, 0]) * (1.0 + srel * e[0]) + e[2] * c[C_WHEEL_ABS]
             phr = (v * wm[0, 1] + om * wm[1, 1]) * (1.0 + srel * e[1]) + e[3] * c[C_WHEEL_ABS]
 
-            # --- IMU
-            gyro = om + new_bias + e[5] * c[C_GYRO]
-            accel_y = v * om + e[7] * c[C_ACCEL]
+            # --- IMU (the body's motion)
+            vb = u_body[b, i, 0]
+            omb = u_body[b, i, 1]
+            gyro = omb + new_bias + e[5] * c[C_GYRO]
+            accel_y = vb * omb + e[7] * c[C_ACCEL]
             imu_out[b, i, 0] = gyro
-            imu_out[b, i, 1] = dv * c[C_INV_DT] + e[6] * c[C_ACCEL]
+            imu_out[b, i, 1] = (vb - u_prev[b, i, 0]) * c[C_INV_DT] + e[6] * c[C_ACCEL]
             imu_out[b, i, 2] = accel_y
 
             # --- measurement z' = (wheel v, wheel omega, gyro - wheel omega); H selects (v, omega, bias)
@@ -271,8 +280,8 @@ def step_estimators(
                 est_out[b, i, 0] = true_pose[b, i, 0]
                 est_out[b, i, 1] = true_pose[b, i, 1]
                 est_out[b, i, 2] = true_pose[b, i, 2]
-                vel_out[b, i, 0] = v
-                vel_out[b, i, 1] = om
+                vel_out[b, i, 0] = vb
+                vel_out[b, i, 1] = omb
             else:
                 if src == 1.0:
                     est_out[b, i, 0] = ox

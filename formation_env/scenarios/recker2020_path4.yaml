@@ -26,4 +26,5 @@ sonar: {cone_width_deg: 30.0, n_rays: 3, firing_mode: all}
 odometry:
   pose_source: ekf
   ekf_use_accel: true        # the paper fuses the IMU accelerations too (robot_localization imu0: ax)
+  slip_moves_robot: true     # the paper's "simulated wheel slip" moves the robot (docs/sensors.md)
 observation: {include_pose: true, include_goal: false, include_leader_broadcast: true}
