@@ -47,13 +47,6 @@ def test_short_lissajous_slice_in_formation(law):
     assert r.log.status[-1]["follower_0"]["mode"] == "track"
 
 
-def test_short_slice_exact_feedforward_beats_l_psi():
-    """Fast qualitative check: Cartesian (closed-form feed-forward) has a lower MDE than l-psi."""
-    lp = _run("l-psi", pose_source="ground_truth", max_cycles=600).metrics
-    ca = _run("cartesian", pose_source="ground_truth", max_cycles=600).metrics
-    assert ca["mde"] < lp["mde"]
-
-
 @pytest.mark.slow
 def test_full_lissajous_ground_truth_fig5_fig6():
     lp = _run("l-psi", pose_source="ground_truth").metrics

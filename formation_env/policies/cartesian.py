@@ -24,6 +24,7 @@ The repo variant keeps heading correction at v~ = 0; its lateral loop is s^2 + k
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -159,16 +160,22 @@ class CartesianPolicy(BasePolicy):
         if ts is None:
             self._status = {"mode": "no_leader", **self.target.status()}
             return self.command(0.0, 0.0, packet)
-        target_pose = np.array([ts.position[0], ts.position[1], ts.heading])
-        err = body_frame_error(np.asarray(packet.pose_estimate, dtype=np.float64), target_pose)
-        cmd = kanayama_command(err, ts.speed, ts.omega, self.gains, self.scale_heading_gain)
-        v = float(np.clip(np.nan_to_num(cmd[0]), -packet.v_max, packet.v_max))
-        w = float(np.clip(np.nan_to_num(cmd[1]), -packet.omega_max, packet.omega_max))
+        x, y, th = (float(q) for q in packet.pose_estimate)
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = float(ts.position[0]) - x, float(ts.position[1]) - y
+        x_e, y_e = c * dx + s * dy, -s * dx + c * dy
+        phi_e = (ts.heading - th + math.pi) % (2.0 * math.pi) - math.pi
+        k_x, k_y, k_phi = self.gains
+        v = ts.speed * math.cos(phi_e) + k_x * x_e  # kanayama_command, scalar
+        heading_term = k_phi * math.sin(phi_e) * (ts.speed if self.scale_heading_gain else 1.0)
+        w = ts.omega + k_y * ts.speed * y_e + heading_term
+        v = min(max(v, -packet.v_max), packet.v_max) if math.isfinite(v) else 0.0
+        w = min(max(w, -packet.omega_max), packet.omega_max) if math.isfinite(w) else 0.0
         self._status = {
             "mode": "track",
-            "x_e": float(err[0]),
-            "y_e": float(err[1]),
-            "phi_e": float(err[2]),
+            "x_e": x_e,
+            "y_e": y_e,
+            "phi_e": phi_e,
             "v_ff": ts.speed,
             "omega_ff": ts.omega,
             **self.target.status(),

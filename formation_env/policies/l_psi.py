@@ -43,6 +43,7 @@ susceptible to noise"; the authors' l-psi branch has no filter). Heading is inte
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -51,7 +52,7 @@ from formation_env.errors import ConfigError
 from formation_env.kinematics import wrap_angle
 from formation_env.policies.base import BasePolicy
 from formation_env.policies.registry import register
-from formation_env.policies.target_state import Source, TargetStateGenerator, lpsi_coordinates, rotate
+from formation_env.policies.target_state import Source, TargetStateGenerator, wrap_scalar
 from formation_env.types import SensorPacket
 
 LPSI_GAIN_PRESETS: dict[str, tuple[float, float]] = {"paper2020": (2.0, 7.0), "mf_head": (1.0, 4.0)}
@@ -168,22 +169,31 @@ class LPsiPolicy(BasePolicy):
         if ts is None:
             self._status = {"mode": "no_leader", **self.target.status()}
             return self.command(0.0, 0.0, packet)
-        pose = np.asarray(packet.pose_estimate, dtype=np.float64)
-        leader = ts.leader_pose
-        offset = np.asarray(packet.reference_offset, dtype=np.float64)
+        x, y, th = (float(q) for q in packet.pose_estimate)
+        lx, ly, lth = (float(q) for q in ts.leader_pose)
+        a, b = float(packet.reference_offset[0]), float(packet.reference_offset[1])
         if self.point == "center":
-            q = pose[:2]
-            q_ref = ts.position
+            qx, qy = x, y
+            rx, ry = float(ts.position[0]), float(ts.position[1])
         else:
-            q = offset_point(pose, self.d)
-            q_ref = leader[:2] + rotate(offset + np.array([self.d, 0.0]), leader[2])
-        l, psi = lpsi_coordinates(leader, q)
-        l_ref, psi_ref = lpsi_coordinates(leader, q_ref)
-        gamma = wrap_angle(leader[2] + psi - pose[2])
+            qx, qy = x + self.d * math.cos(th), y + self.d * math.sin(th)
+            c, s_ = math.cos(lth), math.sin(lth)
+            rx, ry = lx + c * (a + self.d) - s_ * b, ly + s_ * (a + self.d) + c * b
+        # lpsi_coordinates / lpsi_command, scalar
+        l, psi = math.hypot(qx - lx, qy - ly), wrap_scalar(math.atan2(qy - ly, qx - lx) - lth)
+        l_ref, psi_ref = math.hypot(rx - lx, ry - ly), wrap_scalar(math.atan2(ry - ly, rx - lx) - lth)
+        gamma = wrap_scalar(lth + psi - th)
         v_l, omega_l = float(ts.leader_velocity[0]), float(ts.leader_velocity[1])
-        cmd = lpsi_command(l, psi, l_ref, psi_ref, gamma, v_l, omega_l, self.alpha1, self.alpha2, self.d, self.cos_min)
-        v = float(np.clip(np.nan_to_num(cmd[0]), -packet.v_max, packet.v_max))
-        w = float(np.clip(np.nan_to_num(cmd[1]), -packet.omega_max, packet.omega_max))
+        lc = max(l, 1e-3)
+        cg = math.cos(gamma)
+        cg = math.copysign(max(abs(cg), self.cos_min), 1.0 if cg >= 0.0 else -1.0)
+        sg = math.sin(gamma)
+        rho = (self.alpha1 * (l_ref - lc) + v_l * math.cos(psi)) / cg
+        bearing = self.alpha2 * lc * wrap_scalar(psi_ref - psi)
+        w = (cg / self.d) * (bearing - v_l * math.sin(psi) + lc * omega_l + rho * sg)
+        v = rho - self.d * w * sg / cg
+        v = min(max(v, -packet.v_max), packet.v_max) if math.isfinite(v) else 0.0
+        w = min(max(w, -packet.omega_max), packet.omega_max) if math.isfinite(w) else 0.0
         self._status = {
             "mode": "track",
             "l": float(l),
@@ -191,7 +201,7 @@ class LPsiPolicy(BasePolicy):
             "l_ref": float(l_ref),
             "psi_ref": float(psi_ref),
             "gamma": float(gamma),
-            "guarded": bool(abs(np.cos(gamma)) < self.cos_min),
+            "guarded": bool(abs(math.cos(gamma)) < self.cos_min),
             "target_source": self.target.status()["target_source"],
         }
         return self.command(v, w, packet)

@@ -43,6 +43,7 @@ All functions are vectorised over leading dimensions. Units: m, rad, s.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -54,6 +55,11 @@ from formation_env.kinematics import wrap_angle
 from formation_env.types import SensorPacket
 
 Source = Literal["actual", "reference"]
+
+
+def wrap_scalar(angle: float) -> float:
+    """Scalar angle wrapped to [-pi, pi) like :func:`formation_env.kinematics.wrap_angle` [rad]."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 FeedForward = Literal["closed_form", "numerical"]
 
 FILTER_WINDOW_S = 0.4
@@ -295,7 +301,10 @@ class TargetStateGenerator:
         return np.asarray(lb.pose, dtype=np.float64), float(vel[0]), float(vel[1]), 0.0, 0.0, "actual"
 
     def update(self, packet: SensorPacket) -> TargetState | None:
-        """Advance one control step and return the target state, or ``None`` without a leader broadcast."""
+        """Advance one control step and return the target state, or ``None`` without a leader broadcast.
+
+        Scalar arithmetic (``math``) of the vectorised functions above; one follower per call.
+        """
         state = self._leader_state(packet)
         if state is None:
             self._used_source = "none"
@@ -303,51 +312,68 @@ class TargetStateGenerator:
         pose, v, omega, accel, alpha, used = state
         self._used_source = used
         filtering = used == "actual" or self.filter_reference
-        offset = np.asarray(packet.reference_offset, dtype=np.float64)
-        if not np.all(np.isfinite(pose)) or not np.all(np.isfinite([v, omega, accel, alpha])):
+        a, b = float(packet.reference_offset[0]), float(packet.reference_offset[1])
+        if not np.all(np.isfinite(pose)) or not all(math.isfinite(x) for x in (v, omega, accel, alpha)):
             pose = np.nan_to_num(pose)
             v, omega, accel, alpha = (float(np.nan_to_num(x)) for x in (v, omega, accel, alpha))
-        position = rigid_target_position(pose, offset)
-        prev_heading = self._heading if self._heading is not None else float(pose[2])
+        th = float(pose[2])
+        c, s = math.cos(th), math.sin(th)
+        position = np.array([pose[0] + c * a - s * b, pose[1] + s * a + c * b])
+        prev_heading = self._heading if self._heading is not None else th
         dt = float(packet.dt) if packet.dt > 0 else 1.0
         if self._buffer is None:
             self._buffer = deque(maxlen=self.window_samples(dt))
         if self._prev_time is not None and packet.time > self._prev_time:
             dt = float(packet.time - self._prev_time)
         self._prev_time = float(packet.time)
+        buf = self._buffer
 
         if self.feedforward == "closed_form":
-            self._buffer.append(np.array([v, omega]))
-            v_f, omega_f = np.mean(np.array(self._buffer), axis=0) if filtering else (v, omega)
+            buf.append((v, omega))
+            if filtering:
+                v_f = sum(x[0] for x in buf) / len(buf)
+                omega_f = sum(x[1] for x in buf) / len(buf)
+            else:
+                v_f, omega_f = v, omega
             if used == "actual":
                 # a measured leader reports no accelerations: backward difference of the filtered input
                 if self._prev_filtered is not None:
-                    accel, alpha = (np.array([v_f, omega_f]) - self._prev_filtered) / dt
-                self._prev_filtered = np.array([v_f, omega_f])
-            speed, delta, omega_t = closed_form_feedforward(v_f, omega_f, accel, alpha, offset)
-            vel = rotate(np.array([np.cos(delta), np.sin(delta)]) * speed, pose[2])
+                    accel = (v_f - self._prev_filtered[0]) / dt
+                    alpha = (omega_f - self._prev_filtered[1]) / dt
+                self._prev_filtered = (v_f, omega_f)
+            u, w = v_f - omega_f * b, omega_f * a
+            du, dw = accel - alpha * b, alpha * a
+            speed2 = u * u + w * w
+            omega_t = omega_f + (u * dw - w * du) / max(speed2, 1e-12)
+            vx, vy = c * u - s * w, s * u + c * w
             leader_velocity = np.array([v_f, omega_f])
         else:
-            raw_vel = target_velocity(pose[2], v, omega, offset)
-            self._buffer.append(raw_vel)
-            vel = np.mean(np.array(self._buffer), axis=0) if filtering else raw_vel
-            acc = np.zeros(2) if self._prev_filtered is None else (vel - self._prev_filtered) / dt
-            self._prev_filtered = vel
-            omega_t = curvature_rate(vel, acc)
+            u, w = v - omega * b, omega * a
+            buf.append((c * u - s * w, s * u + c * w))
+            if filtering:
+                vx = sum(x[0] for x in buf) / len(buf)
+                vy = sum(x[1] for x in buf) / len(buf)
+            else:
+                vx, vy = buf[-1]
+            if self._prev_filtered is None:
+                ax = ay = 0.0
+            else:
+                ax, ay = (vx - self._prev_filtered[0]) / dt, (vy - self._prev_filtered[1]) / dt
+            self._prev_filtered = (vx, vy)
+            omega_t = (vx * ay - vy * ax) / max(vx * vx + vy * vy, 1e-12)
             leader_velocity = np.array([v, omega])
-        speed = float(np.hypot(vel[0], vel[1]))
+        speed = math.hypot(vx, vy)
         held = speed < self.v_min
         if not held:
-            travel = float(pose[2]) + (np.pi if leader_velocity[0] < -self.v_min else 0.0)
-            self._reversing = bool(
-                travel_direction(vel, np.float64(travel), self._reversing, self.reverse_enter, self.reverse_exit)
-            )
-            raw = float(np.arctan2(vel[1], vel[0]))
-            heading = float(wrap_angle(raw + np.pi)) if self._reversing else raw
+            travel = th + (math.pi if leader_velocity[0] < -self.v_min else 0.0)
+            raw = math.atan2(vy, vx)
+            angle = abs(wrap_scalar(raw - travel))
+            self._reversing = angle >= self.reverse_exit if self._reversing else angle > self.reverse_enter
+            heading = wrap_scalar(raw + math.pi) if self._reversing else raw
             signed = -speed if self._reversing else speed
         else:
             heading = float(prev_heading)
-            signed = float(vel[0] * np.cos(heading) + vel[1] * np.sin(heading))
+            signed = vx * math.cos(heading) + vy * math.sin(heading)
         omega_t = 0.0 if held else float(omega_t)
         self._heading = heading
         return TargetState(
