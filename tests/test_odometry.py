@@ -638,3 +638,38 @@ def test_large_batch_same_geometry_equals_single_worlds_and_reference(use_accel:
         np.testing.assert_allclose(last.ekf_mean[0, i], x, rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(last.ekf_cov[0, i], cov, rtol=1e-8, atol=1e-12)
         np.testing.assert_allclose(last.velocity_estimate[0, i], vel, rtol=1e-12, atol=1e-14)
+
+
+# ------------------------------------------------------------------------------ slip that moves the robot
+def test_body_velocity_slip_draws_and_magnitudes():
+    params = mir_params(2, slip_moves_robot=True)
+    rec = RecordingRng(3)
+    straight = np.tile([0.5, 0.0], (4, 2, 1))
+    out = od.body_velocity(params, straight, straight, DT, rec)
+    assert len(rec.draws) == 1 and rec.draws[0].shape == (4, 2, 2)
+    np.testing.assert_array_equal(out, straight)  # straight at constant speed: no slip
+    turn = np.tile([0.3, 1.0], (20000, 1, 1))  # |omega| >= slip_omega_ref: full intensity
+    rel = od.body_velocity(params, turn, turn, DT, np.random.default_rng(0)) / turn - 1.0
+    assert np.std(rel) == pytest.approx(params.slip_std, rel=0.05)
+
+
+def test_slip_moves_the_true_robot_only_when_asked():
+    """With ``slip_moves_robot`` the true pose leaves the arc of the executed command; without, it follows it."""
+    import formation_env
+
+    def arc_residual(slip: bool) -> float:
+        r = formation_env.run_episode(
+            "recker2020_path4", "cartesian", seed=0, max_cycles=200,
+            odometry={"pose_source": "ekf", "ekf_use_accel": True, "slip_moves_robot": slip},
+        )
+        pose, cmd = r.log.true_pose, r.log.commands
+        pred = integrate_arc(pose[:-1], cmd[:, :, 0], cmd[:, :, 1], r.log.dt)
+        return float(np.max(np.abs(pred[..., :2] - pose[1:, :, :2])))
+
+    assert arc_residual(False) < 1e-12
+    assert arc_residual(True) > 1e-6
+
+
+def test_slip_moves_robot_flag_must_be_bool():
+    with pytest.raises(ConfigError, match="slip_moves_robot"):
+        mir_params(2, slip_moves_robot="yes")
