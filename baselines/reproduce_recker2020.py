@@ -26,6 +26,9 @@ assembled from what exists):
   end (paper: 78 mm), robot 1's angular velocity and its Delta l to the leader (Fig. 8), and the
   largest drift-free jump (Delta l minus its 10 s moving mean; paper: 50 mm compensation
   suffices); ``path4_drift.png``, ``fig8_robot1.png``.
+* ``openworld``: issue 11's latch check on open ``random`` worlds (no obstacles, 2-6 Pioneer-1
+  followers, ``--open-cycles`` steps): share of steps a follower reverses while its leader drives
+  forward, collisions and MAX, with the formation-aware goal seeker (and a lone one for contrast).
 * ``sensitivity``: what decides the l-psi vs Cartesian ordering: one factor at a time from the
   paper's configuration (gains, filter window, feed-forward route, pose source, noise scale) on
   ``--sens-cycles`` steps of the Lissajous over ``--sens-seeds`` seeds.
@@ -371,12 +374,52 @@ def section_sensitivity(args: argparse.Namespace, out: Path, bar: Progress) -> d
     return res
 
 
+def open_world(law: str, n_followers: int, seed: int, source: str, aware: bool, cycles: int) -> Any:
+    """One ``random`` world without obstacles, Pioneer-1 robots, goal-seeker leader (formation-aware or not)."""
+    from formation_env.config import load_scenario
+    from formation_env.formation import agent_names, resolve_formation
+
+    over = {
+        "procedural": {"n_obstacles": 0},
+        "robots": {"leader": {"model": "pioneer1"}, "followers": [{"model": "pioneer1"}] * n_followers},
+        "collision": "count",
+    }
+    cfg = load_scenario("random", **over)
+    slots = resolve_formation(cfg, agent_names(cfg.n_robots)).offset[1:]
+    leader = {"slot_offsets": slots} if aware else {}
+    return formation_env.run_episode("random", law, seed=seed, pose_source=source, max_cycles=cycles,
+                                     policy_params={law: {}, "goal-seeker": leader}, **over)
+
+
+def section_openworld(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
+    """Issue 11's latch check: share of steps a follower reverses while its leader drives forward."""
+    res: dict[str, Any] = {}
+    runs = [(law, src, True) for law in LAWS for src in ("ground_truth", "ekf")]
+    runs += [(law, "ground_truth", False) for law in LAWS]
+    for law, source, aware in runs:
+        key = f"{law}, {source}, {'formation-aware' if aware else 'lone'} leader"
+        rev, col, mx, goal = [], [], [], []
+        for n in range(2, 7):
+            for s in args.seed_list:
+                r = open_world(law, n, s, source, aware, args.open_cycles)
+                c = r.log.commands
+                bad = (c[:, 1:, 0] < -0.01) & (c[:, :1, 0] > 0.01)
+                rev.append(float(bad.mean(axis=0).max()))
+                col.append(int(r.metrics["robot_collisions"]))
+                mx.append(1e3 * float(r.metrics["max"]))
+                goal.append(bool(r.metrics["goal_reached"]))
+                bar.update(f"openworld {key} n={n} seed {s}")
+        res[key] = {"reverse_share": rev, "robot_collisions": col, "max_mm": mx, "goal_reached": goal}
+    return res
+
+
 SECTIONS = {
     "fig56": (section_fig56, lambda a: 2 * 2 * len(a.seed_list)),
     "fig7": (section_fig7, lambda a: 2 * 2 * 3 * len(a.seed_list)),
     "drift": (section_drift, lambda a: 2 * len(a.seed_list)),
     "fig8": (section_fig8, lambda a: 2 * len(a.seed_list) + min(3, len(a.seed_list))),
     "sensitivity": (section_sensitivity, lambda a: len(SENSITIVITY) * 2 * min(a.sens_seeds, len(a.seed_list))),
+    "openworld": (section_openworld, lambda a: 6 * 5 * len(a.seed_list)),
 }
 
 
@@ -459,6 +502,17 @@ def table(out: Path) -> str:
             lines.append(f"| {label} | {fmt(row['l-psi'])} | {fmt(row['cartesian'])} | {fmt(row['ratio'], 2)} | "
                          f"{order} |")
         lines.append("")
+    ow = load("openworld")
+    if ow:
+        lines += ["| open `random` worlds, 2-6 followers x seeds | worst reverse share (target <= 5 %) | "
+                  "episodes > 5 % | robot collisions | MAX [mm] | worst MAX [mm] | goal reached |",
+                  "|---|---|---|---|---|---|---|"]
+        for key, v in ow.items():
+            rev = np.array(v["reverse_share"])
+            lines.append(f"| {key} | {100 * rev.max():.1f} % | {int(np.sum(rev > 0.05))} / {rev.size} | "
+                         f"{sum(v['robot_collisions'])} | {fmt(v['max_mm'])} | {max(v['max_mm']):.0f} | "
+                         f"{sum(v['goal_reached'])} / {len(v['goal_reached'])} |")
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -474,6 +528,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fig7-cycles", type=int, default=2100, help="steps of the Lissajous for Fig. 7 (half a period)")
     ap.add_argument("--sens-cycles", type=int, default=1400, help="steps of the Lissajous for the sensitivity table")
     ap.add_argument("--sens-seeds", type=int, default=5, help="seeds of the sensitivity table")
+    ap.add_argument("--open-cycles", type=int, default=600, help="steps of the open procedural worlds")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--table", action="store_true", help="only assemble table.md from the saved sections")
     args = ap.parse_args(argv)
