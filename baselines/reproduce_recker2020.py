@@ -374,7 +374,8 @@ def section_sensitivity(args: argparse.Namespace, out: Path, bar: Progress) -> d
     return res
 
 
-def open_world(law: str, n_followers: int, seed: int, source: str, aware: bool, cycles: int) -> Any:
+def open_world(law: str, n_followers: int, seed: int, source: str, aware: bool, cycles: int,
+               params: dict | None = None) -> Any:
     """One ``random`` world without obstacles, Pioneer-1 robots, goal-seeker leader (formation-aware or not)."""
     from formation_env.config import load_scenario
     from formation_env.formation import agent_names, resolve_formation
@@ -388,20 +389,22 @@ def open_world(law: str, n_followers: int, seed: int, source: str, aware: bool, 
     slots = resolve_formation(cfg, agent_names(cfg.n_robots)).offset[1:]
     leader = {"slot_offsets": slots} if aware else {}
     return formation_env.run_episode("random", law, seed=seed, pose_source=source, max_cycles=cycles,
-                                     policy_params={law: {}, "goal-seeker": leader}, **over)
+                                     policy_params={law: params or {}, "goal-seeker": leader}, **over)
 
 
 def section_openworld(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
     """Issue 11's latch check: share of steps a follower reverses while its leader drives forward."""
     res: dict[str, Any] = {}
-    runs = [(law, src, True) for law in LAWS for src in ("ground_truth", "ekf")]
-    runs += [(law, "ground_truth", False) for law in LAWS]
-    for law, source, aware in runs:
-        key = f"{law}, {source}, {'formation-aware' if aware else 'lone'} leader"
+    runs: list[tuple[str, str, bool, dict]] = [(law, src, True, {}) for law in LAWS for src in ("ground_truth", "ekf")]
+    runs += [("l-psi", src, True, {"point": "offset"}) for src in ("ground_truth", "ekf")]
+    runs += [(law, "ground_truth", False, {}) for law in LAWS]
+    for law, source, aware, params in runs:
+        name = law + (" (offset point)" if params else "")
+        key = f"{name}, {source}, {'formation-aware' if aware else 'lone'} leader"
         rev, col, mx, goal = [], [], [], []
         for n in range(2, 7):
             for s in args.seed_list:
-                r = open_world(law, n, s, source, aware, args.open_cycles)
+                r = open_world(law, n, s, source, aware, args.open_cycles, params)
                 c = r.log.commands
                 bad = (c[:, 1:, 0] < -0.01) & (c[:, :1, 0] > 0.01)
                 rev.append(float(bad.mean(axis=0).max()))
@@ -419,7 +422,7 @@ SECTIONS = {
     "drift": (section_drift, lambda a: 2 * len(a.seed_list)),
     "fig8": (section_fig8, lambda a: 2 * len(a.seed_list) + min(3, len(a.seed_list))),
     "sensitivity": (section_sensitivity, lambda a: len(SENSITIVITY) * 2 * min(a.sens_seeds, len(a.seed_list))),
-    "openworld": (section_openworld, lambda a: 6 * 5 * len(a.seed_list)),
+    "openworld": (section_openworld, lambda a: 8 * 5 * len(a.seed_list)),
 }
 
 

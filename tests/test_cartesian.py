@@ -82,7 +82,8 @@ def test_exact_feedforward_tracks_lissajous_to_the_millimetre():
     traj = Lissajous(np.zeros(3))
     offset = (1.0, -1.5)
     start = np.array([*rigid_target_position(np.zeros(3), np.array(offset)), 0.0])
-    _, poses, slots = follow_trajectory(make("cartesian", feedforward="closed_form", filter_window_s=0.0), traj, offset, start, 100.0)
+    pol = make("cartesian", feedforward="closed_form", filter_window_s=0.0)
+    _, poses, slots = follow_trajectory(pol, traj, offset, start, 100.0)
     assert np.max(np.linalg.norm(poses[:, :2] - slots, axis=1)) < 0.002
 
 

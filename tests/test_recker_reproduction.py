@@ -47,15 +47,28 @@ def test_short_lissajous_slice_in_formation(law):
     assert r.log.status[-1]["follower_0"]["mode"] == "track"
 
 
+JITTER = {"position": 0.02, "heading_deg": 1.0}  # the reproduction's per-seed worlds
+
+
 @pytest.mark.slow
-def test_full_lissajous_ground_truth_fig5_fig6():
-    lp = _run("l-psi", pose_source="ground_truth").metrics
-    ca = _run("cartesian", pose_source="ground_truth").metrics
-    for m in (lp, ca):
-        assert m["robot_collisions"] == 0
-        assert np.max(m["max_matrix"]) < 0.1  # Fig. 5 scale
-    # paper: Cartesian mean MDE about half of l-psi's; we require "smaller" and at most 0.85x
-    assert _offdiag_mean(ca["mde_matrix"]) < 0.85 * _offdiag_mean(lp["mde_matrix"])
+@pytest.mark.parametrize("source", ["ground_truth", "ekf"])
+def test_full_lissajous_fig5_fig6_over_seeds(source):
+    """Paper configuration, one period, seeds 0-2 with start jitter.
+
+    Measured over 10 seeds (docs/policies_recker.md): ground truth MAX peak l-psi 84.2 +- 0.2 mm,
+    Cartesian 45.3 +- 4.1 mm, MDE ratio 0.71; EKF MDE ratio 0.85 +- 0.03, no collision.
+    """
+    for seed in range(3):
+        lp = _run("l-psi", seed=seed, pose_source=source, start_jitter=JITTER).metrics
+        ca = _run("cartesian", seed=seed, pose_source=source, start_jitter=JITTER).metrics
+        for m in (lp, ca):
+            assert m["robot_collisions"] == 0
+        ratio = _offdiag_mean(ca["mde_matrix"]) / _offdiag_mean(lp["mde_matrix"])
+        if source == "ground_truth":
+            assert np.max(lp["max_matrix"]) < 0.1 and np.max(ca["max_matrix"]) < 0.1  # Fig. 5 scale
+            assert ratio < 0.8
+        else:
+            assert ratio < 0.95
 
 
 @pytest.mark.slow

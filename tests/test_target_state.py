@@ -274,7 +274,8 @@ def test_numerical_feedforward_matches_closed_form_on_smooth_motion():
 
 
 @pytest.mark.parametrize(
-    "kw", [{"source": "x"}, {"feedforward": "spline"}, {"filter_window_s": -0.1}, {"filter_window_s": float("inf")}, {"filter_window_s": True}, {"v_min": -1.0}]
+    "kw", [{"source": "x"}, {"feedforward": "spline"}, {"filter_window_s": -0.1}, {"filter_window_s": float("inf")},
+           {"filter_window_s": True}, {"v_min": -1.0}]
 )
 def test_bad_parameters_raise(kw):
     with pytest.raises(ConfigError):
