@@ -20,6 +20,12 @@ A slot moves with p~'_k = R(phi) (v - omega b_k, omega a_k) and accelerates with
   followers' speed limit, and limits its changes per step so that every slot's acceleration stays
   below ``slot_speed_fraction`` x the followers' acceleration limit.
 
+Rule for ``slot_speed_fraction`` (default 1/3): the slots may use a third of the followers' limits,
+leaving two thirds for the feedback that corrects errors and for the heading changes of a
+follower whose heading is internal dynamics (l-psi). With 0.7 the l-psi followers saturated at
+v_max after in-place turns and fell into limit cycles (MAX up to 0.7 m on seeds 0-9); the default
+was then checked on seeds 10-19, which it was not chosen on (docs/policies_recker.md).
+
 The followers' limits default to the leader's own model (``follower_v_max``, ``follower_accel_max``
 override them). Without ``slot_offsets`` the leader drives as a lone robot (the limits are off).
 """
@@ -53,7 +59,7 @@ class GoalSeeker(BasePolicy):
             (no formation-aware limits).
         follower_v_max: followers' speed limit [m/s] (default: the leader's model's).
         follower_accel_max: followers' acceleration limit [m/s^2] (default: the leader's model's).
-        slot_speed_fraction: share of the followers' limits the slots may use (0, 1].
+        slot_speed_fraction: share of the followers' limits the slots may use (0, 1] (default 1/3).
         icr_margin: clearance between the outermost slot and the turn centre [m] (>= 0).
     """
 
@@ -70,7 +76,7 @@ class GoalSeeker(BasePolicy):
         slot_offsets: Sequence[Sequence[float]] | np.ndarray | None = None,
         follower_v_max: float | None = None,
         follower_accel_max: float | None = None,
-        slot_speed_fraction: float = 0.7,
+        slot_speed_fraction: float = 1.0 / 3.0,
         icr_margin: float = 0.3,
     ) -> None:
         self.cruise_speed = cruise_speed
