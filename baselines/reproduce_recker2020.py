@@ -330,7 +330,9 @@ def section_fig8(args: argparse.Namespace, out: Path, bar: Progress) -> dict:
                     omega1 = r.log.commands[:, 1, 1]
                     ax1.plot(r.log.time[: len(omega1)], omega1, color="tab:green", lw=0.8)
                     ax2.plot(r.log.time, dl1l, color=color, lw=0.8, label="Delta l leader-robot 1")
-                    ax2.plot(r.log.time, smooth, color="gray", lw=0.8, label="10 s moving mean (drift)")
+                    valid = np.full(len(smooth), np.nan)
+                    valid[w : len(smooth) - w] = smooth[w : len(smooth) - w]  # where the moving mean is complete
+                    ax2.plot(r.log.time, valid, color="gray", lw=0.8, label="10 s moving mean (drift)")
             bar.update(f"fig8 {source} seed {s}")
         res[source] = {"final_abs_dl12_mm": d12, "max_drift_free_jump_1L_mm": jumps, "path_length_m": length}
     ax.axhline(78.0, color="gray", ls=":", label="paper: 78 mm (EKF, after 45.6 m)")
