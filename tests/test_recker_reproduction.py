@@ -73,25 +73,24 @@ def test_full_lissajous_fig5_fig6_over_seeds(source):
 
 @pytest.mark.slow
 def test_fig7_reference_and_input_filter_under_ekf():
-    """Fig. 7 box heights (IQR of the pooled Delta l_ij), EKF estimates, seeds 0 and 1 for every case.
+    """Fig. 7, Cartesian, EKF, first 70 s, seeds 0-2: II better than I, III (no filter) worst.
 
-    Measured (baselines/reproduce_recker2020.py, seeds 0-1): IQR I 29.1 mm, II 26.5 mm, III 45.0 mm.
+    Measured over 10 seeds (baselines/reproduce_recker2020.py): pooled RMS I 15.3 +- 1.8 mm,
+    II 11.2 +- 2.6 mm, III 27.4 +- 2.4 mm.
     """
-    iqr = {}
+    rms = {}
     for case, params in {
         "I": {"source": "actual"},
         "II": {"source": "reference"},
         "III": {"source": "actual", "filter_window_s": 0.0},
     }.items():
         vals = []
-        for seed in (0, 1):
-            pe = _run("cartesian", params, seed=seed, pose_source="ekf").log.pair_error
-            iu = np.triu_indices(pe.shape[1], 1)
-            vals.append(pe[:, iu[0], iu[1]].ravel())
-        q1, q3 = np.percentile(np.concatenate(vals), [25, 75])
-        iqr[case] = q3 - q1
-    assert iqr["II"] <= iqr["I"]
-    assert iqr["III"] > 1.2 * iqr["I"]
+        for seed in range(3):
+            r = _run("cartesian", params, seed=seed, pose_source="ekf", max_cycles=1400, start_jitter=JITTER)
+            vals.append(_pooled_rms(r))
+        rms[case] = float(np.mean(vals))
+    assert rms["II"] < rms["I"]
+    assert rms["III"] > 1.3 * rms["I"]
 
 
 @pytest.mark.slow

@@ -52,7 +52,8 @@ def test_follower_return_is_exactly_minus_pair_mde_and_max():
 
 
 def test_perfect_formation_has_zero_error():
-    cfg = load_scenario("recker2020_lissajous6", max_cycles=20)
+    # slip that moves the robot (on in the Recker scenarios) would make the motion non-rigid
+    cfg = load_scenario("recker2020_lissajous6", max_cycles=20, odometry={"slip_moves_robot": False})
     params = compile_world(cfg)
     state = reset_world(params, np.random.default_rng(0))
     # drive every robot with the same straight command: a rigid translation keeps all distances
