@@ -25,9 +25,9 @@ from formation_env.policies.target_state import FILTER_WINDOW_S, TargetStateGene
 from formation_env.policies.trajectory_leader import TrajectoryLeaderPolicy
 from tests.test_target_state import make_packet
 
-# MAX |Delta l_ij| bound [m] reached on the open worlds below (measured 0.03-0.12 m Cartesian,
-# 0.04-0.39 m l-psi over seeds 0-2 and 2/4/6 followers; documented in docs/policies_recker.md)
-MAX_BOUND = {"cartesian": 0.15, "l-psi": 0.45}
+# MAX |Delta l_ij| bound [m] on open worlds: worst 0.146 m over 2-6 followers x seeds 10-19, both laws,
+# true poses and EKF (baselines/reproduce_recker2020.py --only openworld; docs/policies_recker.md)
+MAX_BOUND = {"cartesian": 0.15, "l-psi": 0.15}
 
 
 def _open_world_run(law: str, n_followers: int, seed: int, source: str) -> formation_env.EpisodeResult:
