@@ -47,45 +47,50 @@ def test_short_lissajous_slice_in_formation(law):
     assert r.log.status[-1]["follower_0"]["mode"] == "track"
 
 
-def test_short_slice_exact_feedforward_beats_l_psi():
-    """Fast qualitative check: Cartesian (closed-form feed-forward) has a lower MDE than l-psi."""
-    lp = _run("l-psi", pose_source="ground_truth", max_cycles=600).metrics
-    ca = _run("cartesian", pose_source="ground_truth", max_cycles=600).metrics
-    assert ca["mde"] < lp["mde"]
+JITTER = {"position": 0.02, "heading_deg": 1.0}  # the reproduction's per-seed worlds
 
 
 @pytest.mark.slow
-def test_full_lissajous_ground_truth_fig5_fig6():
-    lp = _run("l-psi", pose_source="ground_truth").metrics
-    ca = _run("cartesian", pose_source="ground_truth").metrics
-    for m in (lp, ca):
-        assert m["robot_collisions"] == 0
-        assert np.max(m["max_matrix"]) < 0.1  # Fig. 5 scale
-    # paper: Cartesian mean MDE about half of l-psi's; we require "smaller" and at most 0.85x
-    assert _offdiag_mean(ca["mde_matrix"]) < 0.85 * _offdiag_mean(lp["mde_matrix"])
+@pytest.mark.parametrize("source", ["ground_truth", "ekf"])
+def test_full_lissajous_fig5_fig6_over_seeds(source):
+    """Paper configuration, one period, seeds 0-2 with start jitter.
+
+    Measured over 10 seeds (docs/policies_recker.md): ground truth MAX peak l-psi 84.2 +- 0.2 mm,
+    Cartesian 45.3 +- 4.1 mm, MDE ratio 0.71; EKF MDE ratio 0.85 +- 0.03, no collision.
+    """
+    for seed in range(3):
+        lp = _run("l-psi", seed=seed, pose_source=source, start_jitter=JITTER).metrics
+        ca = _run("cartesian", seed=seed, pose_source=source, start_jitter=JITTER).metrics
+        for m in (lp, ca):
+            assert m["robot_collisions"] == 0
+        ratio = _offdiag_mean(ca["mde_matrix"]) / _offdiag_mean(lp["mde_matrix"])
+        if source == "ground_truth":
+            assert np.max(lp["max_matrix"]) < 0.1 and np.max(ca["max_matrix"]) < 0.1  # Fig. 5 scale
+            assert ratio < 0.8
+        else:
+            assert ratio < 0.95
 
 
 @pytest.mark.slow
 def test_fig7_reference_and_input_filter_under_ekf():
-    """Fig. 7 box heights (IQR of the pooled Delta l_ij), EKF estimates, seeds 0 and 1 for every case.
+    """Fig. 7, Cartesian, EKF, first 70 s, seeds 0-2: II better than I, III (no filter) worst.
 
-    Measured (baselines/reproduce_recker2020.py, seeds 0-1): IQR I 29.1 mm, II 26.5 mm, III 45.0 mm.
+    Measured over 10 seeds (baselines/reproduce_recker2020.py): pooled RMS I 15.3 +- 1.8 mm,
+    II 11.2 +- 2.6 mm, III 27.4 +- 2.4 mm.
     """
-    iqr = {}
+    rms = {}
     for case, params in {
         "I": {"source": "actual"},
         "II": {"source": "reference"},
-        "III": {"source": "actual", "filter_window": 1},
+        "III": {"source": "actual", "filter_window_s": 0.0},
     }.items():
         vals = []
-        for seed in (0, 1):
-            pe = _run("cartesian", params, seed=seed, pose_source="ekf").log.pair_error
-            iu = np.triu_indices(pe.shape[1], 1)
-            vals.append(pe[:, iu[0], iu[1]].ravel())
-        q1, q3 = np.percentile(np.concatenate(vals), [25, 75])
-        iqr[case] = q3 - q1
-    assert iqr["II"] <= iqr["I"]
-    assert iqr["III"] > 1.2 * iqr["I"]
+        for seed in range(3):
+            r = _run("cartesian", params, seed=seed, pose_source="ekf", max_cycles=1400, start_jitter=JITTER)
+            vals.append(_pooled_rms(r))
+        rms[case] = float(np.mean(vals))
+    assert rms["II"] < rms["I"]
+    assert rms["III"] > 1.3 * rms["I"]
 
 
 @pytest.mark.slow
