@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import json
 import os
 import shutil
@@ -15,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from _cli_helpers import run_main
 
 import formation_env
 from formation_env import bench
-from formation_env.cli import main
 from formation_env.policies import list_policies
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,16 +27,6 @@ FUJI = "fujimori2018_large_obstacle"
 def cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "formation_env.cli", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=300, env=None if env is None else {**os.environ, **env})
-
-
-def run_main(*argv: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exc:
-            code = exc.code
-    return code, out.getvalue(), err.getvalue()
 
 
 def files_in(folder: Path) -> list[str]:

@@ -14,8 +14,6 @@ first-run kernel compile and the load of a shared CI machine to single examples)
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import time
 from collections.abc import Mapping
@@ -23,12 +21,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _cli_helpers import run_main
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import formation_env
-from formation_env.cli import main
 from formation_env.errors import FormationEnvError, InvalidActionError, UnknownAgentError
 from formation_env.vector import BatchedFormationEnv
 
@@ -373,16 +371,6 @@ def test_generated_action_arrays_for_the_batched_env(batched_env, actions):
 # ------------------------------------------------------------------------------------------------
 # CLI argument strings
 # ------------------------------------------------------------------------------------------------
-def run_main(*argv: str) -> tuple[int, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exc:
-            code = exc.code
-    return code, err.getvalue()
-
-
 cli_text = st.one_of(st.text(max_size=6), st.sampled_from(["0", "-1", "1e160", "nan", "inf", "3", "10", "99999999999",
                                                           "0x10", " ", ""]))
 set_items = st.builds(
@@ -423,7 +411,7 @@ def test_generated_cli_arguments_exit_0_or_one_line_2(tmp_path_factory, command,
         argv += [flag, value]
     argv += ["--out", str(out / "o")]
     t0 = time.perf_counter()
-    code, err = run_main(*argv)
+    code, _, err = run_main(*argv)
     assert time.perf_counter() - t0 < 3 * TIME_LIMIT_S
     assert code in (0, 2), (argv, code, err)
     if code == 2:

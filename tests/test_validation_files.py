@@ -3,8 +3,6 @@ temp clean-up of live writers, seed and grid limits, one-line errors, atomic wri
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import subprocess
@@ -14,25 +12,15 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _cli_helpers import run_main
 
 from formation_env import bench
-from formation_env.cli import main
 from formation_env.errors import ConfigError
 from formation_env.report import write_report
 
 ROOT = Path(__file__).resolve().parents[1]
 LISS = "recker2020_lissajous6"
 FUJI = "fujimori2018_large_obstacle"
-
-
-def run_main(*argv: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exc:
-            code = exc.code
-    return code, out.getvalue(), err.getvalue()
 
 
 # ------------------------------------------------------------------------------------------------
