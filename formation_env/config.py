@@ -438,6 +438,11 @@ def _positive(value: float | None, where: str, allow_none: bool = True) -> None:
         raise ConfigError(f"{where} must be > 0, got {value}")
 
 
+#: Smallest speed/acceleration limit a robot may have (SI units); below it the 1/limit scaling of
+#: actions and observations overflows float32.
+MIN_ROBOT_LIMIT = 1e-3
+
+
 def _validate(cfg: ScenarioConfig) -> None:
     _positive(cfg.dt, "scenario.dt")
     if cfg.max_cycles < 1:
@@ -461,6 +466,11 @@ def _validate(cfg: ScenarioConfig) -> None:
         where = "scenario.robots.leader" if i == 0 else f"scenario.robots.followers[{i - 1}]"
         for name in ("v_max", "omega_max", "accel_max", "alpha_max", "distance"):
             _positive(getattr(r, name), f"{where}.{name}")
+        for name in ("v_max", "omega_max", "accel_max", "alpha_max"):
+            value = getattr(r, name)
+            if value is not None and value < MIN_ROBOT_LIMIT:
+                raise ConfigError(f"{where}.{name} must be >= {MIN_ROBOT_LIMIT:g} (m/s, rad/s, m/s^2, rad/s^2), got "
+                                  f"{value:g}: actions and observations are scaled by 1/limit, which would overflow")
         if i == 0 and any(v is not None for v in (r.leader, r.offset, r.distance, r.bearing_deg)):
             raise ConfigError(f"{where}: the formation leader takes no leader/offset/distance/bearing_deg")
         if r.offset is not None and (r.distance is not None or r.bearing_deg is not None):

@@ -288,7 +288,7 @@ def make_trajectory(spec: Mapping[str, Any], start_pose: np.ndarray, where: str 
     cls = _TRAJECTORIES[spec["type"]]
     try:
         return cls(np.asarray(start_pose, dtype=np.float64), **params)
-    except (TypeError, ValueError, ZeroDivisionError) as exc:
+    except (TypeError, ValueError, ArithmeticError) as exc:  # ArithmeticError: overflow, e.g. a 1e-308 m radius
         raise ConfigError(f"{where}: invalid parameters {params}: {exc}") from exc
 
 

@@ -330,3 +330,16 @@ def test_large_obstacle_family_keeps_the_scenario_goal_and_needs_one() -> None:
     assert cfg.procedural is not None and cfg.procedural.large_obstacle and cfg.task.goal == (6.0, 0.0)
     with pytest.raises(ConfigError, match=r"procedural\.large_obstacle needs scenario\.task\.goal"):
         load_scenario("fujimori2018_large_obstacle_random", task={"goal": None})
+
+
+def test_trajectory_whose_derivatives_overflow_is_refused() -> None:
+    """A 1e-308 m circle radius overflows the angular rate: a ConfigError naming the field, not OverflowError."""
+    with pytest.raises(ConfigError, match=r"trajectory.*invalid parameters.*radius"):
+        load_scenario("recker2020_lissajous6", task={"trajectory": {"type": "circle", "radius": 1.1125369292536007e-308}})
+
+
+@pytest.mark.parametrize("name", ["v_max", "omega_max", "accel_max", "alpha_max"])
+def test_denormal_robot_limits_are_refused(name: str) -> None:
+    """A 5e-324 limit made the 1/limit observation scale overflow to NaN; refused with the field's name."""
+    with pytest.raises(ConfigError, match=rf"scenario\.robots\.leader\.{name} must be >= 0\.001"):
+        load_scenario("random", robots={"leader": {name: 5e-324}})
