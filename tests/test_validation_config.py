@@ -335,7 +335,7 @@ def test_large_obstacle_family_keeps_the_scenario_goal_and_needs_one() -> None:
 def test_trajectory_whose_derivatives_overflow_is_refused() -> None:
     """A 1e-308 m circle radius overflows the angular rate: a ConfigError naming the field, not OverflowError."""
     with pytest.raises(ConfigError, match=r"trajectory.*invalid parameters.*radius"):
-        load_scenario("recker2020_lissajous6", task={"trajectory": {"type": "circle", "radius": 1.1125369292536007e-308}})
+        load_scenario("recker2020_lissajous6", task={"trajectory": {"type": "circle", "radius": 1.1e-308}})
 
 
 @pytest.mark.parametrize("name", ["v_max", "omega_max", "accel_max", "alpha_max"])
