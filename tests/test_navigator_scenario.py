@@ -41,15 +41,10 @@ def _event_steps(log: Any, agent: str) -> dict[str, list[int]]:
     return out
 
 
-def test_packaged_world_success_rate_floor(packaged: dict[int, Any]) -> None:
-    """Regression floor at the measured level (33-37 % over seeds 0-99; see docs/policies_navigator.md)."""
-    wins = sum(judge(r).success for r in packaged.values())
-    assert wins >= 4, [judge(r).cause for r in packaged.values()]
-
-
-@pytest.mark.xfail(strict=True, reason="issue 10 target (>= 19/20 seeds) not reached yet: measured ~35 %")
 def test_packaged_world_succeeds_on_19_of_20_seeds(packaged: dict[int, Any]) -> None:
-    assert sum(judge(r).success for r in packaged.values()) >= 19
+    """Issue 10 target on the default tier (measured 99/100 over seeds 0-99; see docs/policies_navigator.md)."""
+    wins = sum(judge(r).success for r in packaged.values())
+    assert wins >= 19, [judge(r).cause for r in packaged.values()]
 
 
 def test_form_change_sequence_and_formation_tree(packaged: dict[int, Any]) -> None:

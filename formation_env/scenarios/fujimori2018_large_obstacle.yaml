@@ -39,5 +39,19 @@ sonar:
   firing_mode: sequential    # Pioneer multiplexing: one transducer per 40 ms
   fire_interval: 0.04
 odometry:
-  pose_source: odometry      # positions from dead reckoning (paper: error "a few cm")
+  pose_source: odometry      # positions from dead reckoning
+  # [S0] IV: "the accumulated error on the positions was less than a few centimeters". The env's
+  # defaults (formation_env/odometry.py) are tuned for MiR200s on 45.6 m paths [S1]; here they gave a
+  # worst-robot final error of 0.17 m (median over seeds 0-29). Rule (docs/policies_navigator.md):
+  # every odometry magnitude x c, c = 0.03 m / 0.17 m = 0.18, so that the median worst-robot error
+  # is 3 cm ("a few cm"); the model's structure (which errors dominate) is unchanged.
+  wheel_noise_rel: 0.0018    # 0.01 x 0.18
+  wheel_noise_abs: 0.0009    # 0.005 rad/s x 0.18
+  radius_error_std: 0.00036  # 0.002 x 0.18
+  track_error_std: 0.0009    # 0.005 x 0.18
+  slip_std: 0.0036           # 0.02 x 0.18
+  gyro_noise_std: 5.4e-5     # 3e-4 x 0.18 (the gyro is not used by pose_source odometry)
+  gyro_bias_std: 3.6e-6      # 2e-5 x 0.18
+  gyro_bias_walk: 3.6e-8     # 2e-7 x 0.18
+  accel_noise_std: 0.0036    # 0.02 x 0.18
 observation: {include_pose: true, include_goal: true}
