@@ -156,6 +156,8 @@ def _check_procedural(cfg: ScenarioConfig) -> None:
         return
     check_count(p.n_obstacles, "scenario.procedural.n_obstacles", MAX_PROCEDURAL_OBSTACLES, "obstacles")
     check_count(p.max_tries, "scenario.procedural.max_tries", MAX_PROCEDURAL_TRIES, "tries")
+    if p.large_obstacle:  # keeps the scenario's starts and goal and places one obstacle (ProceduralConfig)
+        return
     reason = "procedural worlds sample it at every reset; remove it or the procedural section"
     if cfg.task.goal is not None:
         raise ConfigError(f"scenario.task.goal {list(cfg.task.goal)} cannot be combined with scenario.procedural "

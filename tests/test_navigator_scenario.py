@@ -103,6 +103,8 @@ def test_runs_with_1_and_3_followers(n_followers: int) -> None:
     assert np.all(np.isfinite(res.log.actions))
     fc = [e for e in res.log.events if "formation change: follows" in e[2]]
     assert fc  # somebody met the obstacle and changed its shape
+    if n_followers == 3:  # F3 follows F1 and keeps its shape (it would ask for F1's Line slot behind F2)
+        assert not any(e[1] == "follower_2" for e in fc)
     if n_followers == 1:  # a lone follower lines up behind its own leader
         assert fc[0][1] == "follower_0" and "leader_0" in fc[0][2]
         assert judge(res).success

@@ -208,7 +208,15 @@ class FollowerNavigator:
             and not self.state.form_changed
             and (flag in _FRONT_FLAGS or ahead)
             and self.agent in self.slots
+            # only a follower of the formation leader changes shape; F3 / F4 of the wedge keep
+            # following their (first-rank) leader, whose Line slot behind a neighbour they would
+            # otherwise request too (the env refuses two followers in one slot) [RECON]
+            and self.original[0] == self._root()
         )
+
+    def _root(self) -> str | None:
+        """The formation leader of the design (its slot is the origin)."""
+        return next((k for k, xy in self.slots.items() if abs(xy[0]) < 1e-9 and abs(xy[1]) < 1e-9), None)
 
     def _choose_new_leader(self) -> tuple[str, np.ndarray]:
         """Run-time Form Change role (``roles``): new leader and its design position relative to me."""
