@@ -211,7 +211,7 @@ class FollowerNavigator:
             # only a follower of the formation leader changes shape; F3 / F4 of the wedge keep
             # following their (first-rank) leader, whose Line slot behind a neighbour they would
             # otherwise request too (the env refuses two followers in one slot) [RECON]
-            and self.original[0] == self._root()
+            and self._root() in (None, self.original[0])
         )
 
     def _root(self) -> str | None:
