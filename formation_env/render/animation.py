@@ -11,7 +11,7 @@ import numpy as np
 
 from formation_env.errors import ConfigError, DependencyNotInstalled
 from formation_env.files import atomic_path
-from formation_env.render.view import _validate_frame
+from formation_env.render.view import _validate_frame, checked_suffix
 
 # ----------------------------------------------------------------------------------------------
 # Files
@@ -59,12 +59,7 @@ def write_animation(frames: Sequence[np.ndarray], path: str | Path, fps: float =
         DependencyNotInstalled: ``.mp4`` without imageio-ffmpeg.
     """
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in _ANIMATION_SUFFIXES:
-        raise ValueError(
-            f"write_animation: unsupported file suffix {path.suffix!r} for {str(path)!r}; "
-            f"supported: {', '.join(_ANIMATION_SUFFIXES)}"
-        )
+    suffix = checked_suffix(path, _ANIMATION_SUFFIXES, "write_animation")
     fps = float(fps)
     if not (math.isfinite(fps) and fps > 0):
         raise ConfigError(f"write_animation fps must be finite and > 0, got {fps!r}")

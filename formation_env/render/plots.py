@@ -11,7 +11,7 @@ from formation_env.errors import ConfigError
 from formation_env.files import atomic_path
 from formation_env.render.frame import _ellipse_vertices, _obstacle_polygons
 from formation_env.render.style import _GOAL_COLOR, _OBSTACLE_EDGE, _OBSTACLE_FACE, _WALL_COLOR, agent_colors
-from formation_env.render.view import RenderView
+from formation_env.render.view import RenderView, checked_suffix
 
 _PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -64,12 +64,7 @@ def plot_trajectories(
         The path written.
     """
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in _PLOT_SUFFIXES:
-        raise ValueError(
-            f"plot_trajectories: unsupported file suffix {path.suffix!r} for {str(path)!r}; "
-            f"supported: {', '.join(_PLOT_SUFFIXES)}"
-        )
+    suffix = checked_suffix(path, _PLOT_SUFFIXES, "plot_trajectories")
     true_xy = np.asarray(true_xy, dtype=float)
     if true_xy.ndim != 3 or true_xy.shape[2] != 2 or true_xy.shape[0] < 1:
         raise ConfigError(f"plot_trajectories true_xy must have shape (T>=1, N, 2), got {true_xy.shape}")

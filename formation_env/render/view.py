@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -188,3 +189,13 @@ def _validate_frame(frame: np.ndarray, where: str) -> np.ndarray:
     if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
         raise ConfigError(f"{where} frame must be a (H, W, 3) uint8 array, got shape {arr.shape} dtype {arr.dtype}")
     return arr
+
+
+def checked_suffix(path: str | Path, allowed: tuple[str, ...], what: str) -> str:
+    """The lower-case suffix of ``path``; ``ValueError`` naming ``what``, the path and ``allowed`` otherwise."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in allowed:
+        raise ValueError(f"{what}: unsupported file suffix {path.suffix!r} for {str(path)!r}; "
+                         f"supported: {', '.join(allowed)}")
+    return suffix
