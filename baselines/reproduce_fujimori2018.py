@@ -153,7 +153,7 @@ def make_figures(result: Any, out: Path, cfg: Any) -> dict[str, float | None]:
     ax.legend(fontsize=7, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.25))  # below the axes
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "fig6_traces.png", dpi=130)
+    fig.savefig(out / "fig6_traces.png", dpi=130, bbox_inches="tight")  # equal aspect: crop the empty band
     plt.close(fig)
 
     # ---- Fig. 7
