@@ -352,7 +352,7 @@ def test_line_follower_caps_its_speed_by_the_gap_its_front_sonars_measure() -> N
 def test_refused_requests_undo_the_form_change_and_repeat_the_way_back() -> None:
     """A packet that still shows the old formation after a request means the env refused it (two
     followers asking for a cycle or one slot): a Form Change is undone, an N-r request asked again."""
-    from formation_env.policies.navigator.modes import RETRY_TIME
+    from formation_env.policies.navigator.reform import RETRY_TIME
 
     cfg = NavigatorConfig(wait_time=0.5, keep_time=0.2, nr_min_line_time=3.0, nr_clear_time=1.0, calibration_time=0.0)
     pol = NavigatorPolicy(cfg)

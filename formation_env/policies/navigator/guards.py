@@ -1,0 +1,112 @@
+"""Safety readings of the follower's own sonars: the guard against a neighbour closing in, the gap to the
+Line leader, a far obstacle the formation heads for and static echoes (mixed into
+:class:`~formation_env.policies.navigator.modes.FollowerNavigator`). All [RECON]: the paper is silent on
+them (docs/policies_navigator.md). Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from formation_env.policies.navigator import echoes, sonar
+from formation_env.policies.navigator.config import FLAG_FINAL
+
+if TYPE_CHECKING:
+    from formation_env.policies.navigator.avoidance import SonarGroups
+    from formation_env.policies.navigator.config import NavigatorConfig
+    from formation_env.policies.navigator.estimate import LeaderEstimate
+
+
+class GuardMixin:
+    """Speed caps and obstacle flags from the own sonars; mixed into ``FollowerNavigator``, which owns the
+    attributes used here (set in its ``reset``)."""
+
+    cfg: NavigatorConfig
+    est: LeaderEstimate
+    angles: np.ndarray
+    positions: np.ndarray
+    groups: SonarGroups
+
+    def _static_echoes(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
+                       previous_flag: int) -> np.ndarray:
+        """(S,) bool: echoes that stayed put in the world frame for ``static_echo_age`` [s] while the leader
+        estimate moves (speed >= v0 / 2, not in F-mode, before Form Change unless ``static_in_line``); all False
+        otherwise [RECON]."""
+        none = np.zeros(self.angles.size, dtype=bool)
+        if self._echoes is None:
+            return none
+        points = echoes.echo_points(pose, ranges, fired, self.angles, self.positions, self._range_max)
+        static = self._echoes.update(t, points)
+        moving = self.est.speed >= 0.5 * self.cfg.v0 and previous_flag != FLAG_FINAL
+        in_line_ok = self.cfg.static_in_line or not self.state.form_changed
+        return static if moving and in_line_ok else none
+
+    def _far_obstacle(self, ranges: np.ndarray, leader_cone: np.ndarray, leader_raw: np.ndarray) -> np.ndarray:
+        """Forward sonars (|phi| <= ``open_half_angle``) that see something other than the leader within
+        ``open_lookahead`` [m] (outside the cones that may see the leader, or clearly shorter than the
+        leader's predicted reading): an obstacle the formation is heading for, which the leader will turn for."""
+        cfg = self.cfg
+        ahead = np.abs(self.angles) <= cfg.open_half_angle
+        other = ~leader_cone | (ranges < leader_raw - cfg.shadow_margin)
+        return ahead & (ranges < cfg.open_lookahead) & other
+
+    def _guard_watch(self) -> np.ndarray:
+        """Forward sonars (|phi| < 70 deg) that saw a neighbour closer than ``guard_watch`` at the start."""
+        return (np.abs(self.angles) < np.radians(70.0)) & (self._start_min < self.cfg.guard_watch)
+
+    def _guard_short(self, ranges: np.ndarray) -> np.ndarray:
+        """Guard sonars reading more than ``guard_margin`` + ``guard_band`` shorter than at the start."""
+        cfg = self.cfg
+        return self._guard_watch() & (ranges < self._start_min - cfg.guard_margin - cfg.guard_band)
+
+    def _guard_speed(self, ranges: np.ndarray) -> float:
+        """Speed cap [m/s] that keeps a follower off the robot in front of it [RECON].
+
+        A forward sonar (|phi| < 70 deg) that saw a neighbour at the start and now reads more than
+        ``guard_margin`` [m] shorter than then means that neighbour came closer than the formation
+        puts it (the leader turning towards the follower, say): the speed is ramped from v0 down to
+        0 over a further ``guard_band`` [m]. Nothing is capped while every such reading is normal.
+        """
+        cfg = self.cfg
+        if self._in_line():  # in Line the start readings are not the formation; _line_gap_speed caps instead
+            return math.inf
+        watch = self._guard_watch()
+        if not watch.any():
+            return math.inf
+        excess = float(np.max((self._start_min - cfg.guard_margin - ranges)[watch]))
+        if excess <= 0.0:
+            return math.inf
+        return cfg.v0 * max(0.0, 1.0 - excess / cfg.guard_band)
+
+    def _in_line(self) -> bool:
+        """Whether the follower is in Line behind its Form Change leader (after Form Change, before N-r)."""
+        st = self.state
+        return st.form_changed and not self._reconstructed and st.reconstruction is None
+
+    def _line_gap(self, ranges: np.ndarray) -> float | None:
+        """Centre-to-centre distance [m] to the Line leader measured by the own front sonars, or None.
+
+        In Line the follower sits straight behind its Line leader, so its front group (|phi| < 20 deg
+        for a Pioneer-1) measures the gap directly (s_i + along_i + ``echo_depth``), without the lag
+        of the leader estimate when that leader slows down (F-mode near the goal) [RECON].
+        """
+        if not self._in_line() or not self.groups.front.any():
+            return None
+        centre = sonar.centre_ranges(ranges, self.angles, self.positions, self.cfg.echo_depth)
+        d = float(np.min(centre[self.groups.front]))
+        return d if d < self.state.d_ref + self.cfg.gate_max else None
+
+    def _line_gap_speed(self, ranges: np.ndarray) -> float:
+        """Forward speed cap [m/s] of a follower in Line, in every mode [RECON]:
+        v0 (d - ``line_gap_stop``) / (d_ref - ``line_gap_stop``) with d = :meth:`_line_gap` -- the
+        formation speed at the reference distance, 0 at ``line_gap_stop`` (centre to centre, in the
+        same units). No cap outside Line or when the front sonars see nothing.
+        """
+        d = self._line_gap(ranges)
+        if d is None:
+            return math.inf
+        span = max(self.state.d_ref - self.cfg.line_gap_stop, 1e-6)
+        return self.cfg.v0 * max(0.0, (d - self.cfg.line_gap_stop) / span)

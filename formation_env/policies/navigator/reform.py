@@ -1,0 +1,290 @@
+"""Form Change and Position Approach of [S0]: the follower's shape changes (mixed into
+:class:`~formation_env.policies.navigator.modes.FollowerNavigator`).
+
+* **Form Change** (A-mode entry, judged by :meth:`FormChangeMixin._judge_form_change`): the blocked
+  follower picks at run time the free neighbour it lines up behind (``roles``), re-assigns its leader
+  estimate to that neighbour and asks the env for the Line references.
+* **N-r-mode / Position Approach** (Eqs. 7-9): once clear of obstacles, drive to the reconstruction
+  point P (drifting with the formation, Eq. 8), then hand the estimate back to the original leader
+  (Eq. 9) and ask the env for the original references.
+* The env's answer to every request is read from the next packet (:meth:`FormChangeMixin._answer`):
+  a refused Form Change is undone, a refused N-r request is asked again after ``RETRY_TIME``.
+
+Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from formation_env.kinematics import wrap_angle
+from formation_env.policies.navigator import approach, roles, sonar
+from formation_env.policies.navigator.config import (
+    FLAG_BACK,
+    FLAG_FRONT,
+    FLAG_FRONT_LEFT,
+    FLAG_FRONT_RIGHT,
+    FLAG_LEFT_FRONT_RIGHT,
+    FLAG_NR,
+)
+from formation_env.policies.navigator.estimate import eq9_leader_position, fix_from_measurement
+from formation_env.types import FormationChange, SensorPacket
+
+if TYPE_CHECKING:
+    from formation_env.policies.navigator.config import NavigatorConfig
+    from formation_env.policies.navigator.estimate import LeaderEstimate
+
+RETRY_TIME = 1.0  # [s] a refused N-r request (back to the original slot) is asked again after this
+
+_FRONT_FLAGS = frozenset({FLAG_FRONT, FLAG_FRONT_LEFT, FLAG_FRONT_RIGHT, FLAG_LEFT_FRONT_RIGHT, FLAG_BACK})
+
+
+@dataclass
+class Reconstruction:
+    """The N-r-mode's target P and what moves with it (world frame, m / rad / s)."""
+
+    target: np.ndarray
+    theta_p: float
+    start: float
+    drift_left: float = math.inf  # [m] Eq. 8 drift still to go (P stops where L would be at its goal)
+    line_leader: np.ndarray | None = None  # (x, y, theta) Move-Predicted estimate of the Line leader
+    via_offset: np.ndarray | None = None  # [m] Q = P + this: first leg (a side step), None once reached
+
+
+class FormChangeMixin:
+    """Form Change, Position Approach and the request/answer exchange with the env.
+
+    Mixed into ``FollowerNavigator``, which owns the attributes used here (set in its ``reset``).
+    """
+
+    cfg: NavigatorConfig
+    est: LeaderEstimate
+    agent: str
+    team: frozenset[str] | None
+    events: list[tuple[float, str]]
+    refusals: int
+
+    # ------------------------------------------------------------ Form Change
+    def _judge_form_change(self, flag: int) -> bool:
+        cfg = self.cfg
+        ahead = bool(np.any(self._detected & (np.abs(self.angles) < np.radians(70.0))))
+        return (
+            cfg.use_form_change
+            and not self.state.form_changed
+            and (flag in _FRONT_FLAGS or ahead)
+            and self.agent in self.slots
+            # only a follower of the formation leader changes shape; F3 / F4 of the wedge keep
+            # following their (first-rank) leader, whose Line slot behind a neighbour they would
+            # otherwise request too (the env refuses two followers in one slot) [RECON]
+            and (self._root() in (None, self.original[0]) or cfg.chain_form_change)
+        )
+
+    def _root(self) -> str | None:
+        """The formation leader of the design (its slot is the origin)."""
+        return next((k for k, xy in self.slots.items() if abs(xy[0]) < 1e-9 and abs(xy[1]) < 1e-9), None)
+
+    def _choose_new_leader(self) -> tuple[str, np.ndarray]:
+        """Run-time Form Change role (``roles``): new leader and its design position relative to me."""
+        cfg = self.cfg
+        side = roles.free_side(self._detected, self.angles, self._ranges, self.groups)
+        self._free_side = side
+
+        def sees(rel: np.ndarray) -> bool:
+            return roles.sees_robot(rel, self._ranges, self.angles, self.positions, self.half_cone,
+                                    cfg.visibility_radius, cfg.echo_depth, cfg.gate_max)
+
+        slots = self.slots if self.team is None else {a: xy for a, xy in self.slots.items() if a in self.team}
+        own = self.original[0]
+        if self._root() not in (None, own) and own in slots:  # second rank (chain): Line behind the own leader
+            return own, np.asarray(slots[own], dtype=np.float64) - np.asarray(slots[self.agent], dtype=np.float64)
+        return roles.choose_new_leader(self.agent, slots, self.original[0], side, sees,
+                                       cfg.neighbour_behind, cfg.neighbour_radius)
+
+    def _form_change(self, t: float, pose: np.ndarray, flag: int) -> None:
+        cfg = self.cfg
+        st = self.state
+        undo_state = copy.deepcopy(st)
+        undo_state.flag = flag  # undone next step: already in A-mode, not entering it again
+        self._undo = (undo_state, copy.deepcopy(self.est), self._line_rel.copy(), self._free_side)
+        new_leader, rel = self._choose_new_leader()
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        guess = pose[:2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+        self.est.reassign(guess, float(pose[2]))
+        self._line_rel = rel
+        st.leader, st.d_ref, st.gamma_ref, st.shape_code = (
+            new_leader,
+            cfg.line_distance,
+            cfg.line_bearing,
+            cfg.line_shape_code,
+        )
+        st.form_changed = True
+        st.form_change_time = t
+        _, g = self._leader_geometry(pose)
+        st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
+        st.anchor_theta = float(pose[2])
+        st.anchor_set = (st.n_l, st.n_u)
+        st.timers.wait_until = t + cfg.wait_time
+        st.timers.last_fix = t
+        self._request = FormationChange(
+            follower=self.agent,
+            leader=new_leader,
+            distance=cfg.line_distance,
+            bearing=cfg.line_bearing,
+            shape_code=cfg.line_shape_code,
+        )
+        self._log(t, f"Form Change: {self.agent} -> Line behind {new_leader}")
+
+    def _reconstruction_target(self, pose: np.ndarray, d_f: float) -> np.ndarray:
+        """P(t_k3): Eq. 7 when the original slot is beside the Line leader ([S0]'s case, either side),
+        else the original slot relative to the Line leader's estimate (design position)."""
+        rel = -np.asarray(self._line_rel)  # my original slot relative to the Line leader's slot
+        if self.cfg.nr_target_eq7 and abs(rel[1]) >= abs(rel[0]):
+            return approach.approach_target(pose, d_f, side=-1.0 if rel[1] < 0 else 1.0)  # Eq. 7
+        # beside the Line leader, nr_design_slot False: Eq. 7's lateral distance d_f1, the design's
+        if abs(rel[1]) >= abs(rel[0]) and not self.cfg.nr_design_slot:
+            rel = np.array([rel[0], math.copysign(max(abs(rel[1]), d_f), rel[1])])  # longitudinal offset
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
+    def _design_leader(self, pose: np.ndarray) -> np.ndarray:
+        """Where the design puts the original leader: the Line leader's estimate + the slot offset
+        between them (rotated by the follower's heading) [m]."""
+        own = self.original[0]
+        line = self.state.leader
+        if own not in self.slots or line not in self.slots:
+            return self.est.position.copy()
+        rel = np.asarray(self.slots[own]) - np.asarray(self.slots[line])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
+    def _start_reconstruction(self, t: float, pose: np.ndarray, goal: np.ndarray | None) -> None:
+        cfg = self.cfg
+        st = self.state
+        d_f, _ = self._leader_geometry(pose)
+        target = self._reconstruction_target(pose, d_f)  # Eq. 7
+        leader, d_ref, gamma_ref, shape = self.original
+        theta_p = float(pose[2])
+        if goal is not None and cfg.eq8_literal:  # Eq. 8: bearing from P to L's goal, as printed
+            theta_p = approach.target_heading(target, goal)
+        elif cfg.nr_drift_line_heading:  # P moves as the formation does: along the Line leader's heading [RECON]
+            theta_p = float(self.est.theta)
+        elif goal is not None:  # L's bearing to its goal from where the design puts L relative to the Line leader
+            theta_p = approach.target_heading(self._design_leader(pose), goal)
+        line_leader = np.array([*self.est.position, self.est.theta])
+        # Eq. 8 assumes L drives to its goal at v0; L stops there, so P stops where L would be at the goal
+        drift_left = math.inf
+        if goal is not None:
+            drift_left = max(0.0, float(np.dot(np.asarray(goal) - self._design_leader(pose),
+                                               [math.cos(theta_p), math.sin(theta_p)])))
+        if st.leader != leader:  # Eq. 9 (nothing to re-assign when the Line leader was the own leader)
+            base = self.est.position if cfg.eq9_literal else target
+            self.est.reassign(eq9_leader_position(base, theta_p, d_ref, gamma_ref), theta_p, cfg.v0)
+        st.leader, st.d_ref, st.gamma_ref, st.shape_code = leader, d_ref, gamma_ref, shape
+        via = None
+        seg = target - pose[:2]
+        if float(np.hypot(*seg)) > 0:
+            u = seg / float(np.hypot(*seg))
+            off = line_leader[:2] - pose[:2]
+            lateral = abs(float(u[0] * off[1] - u[1] * off[0]))  # Line leader's distance from the segment
+            if lateral < cfg.nr_pass_clearance and 0.0 < float(np.dot(off, u)) < float(np.hypot(*seg)):
+                via = pose[:2] - line_leader[:2]  # Q = P + (F1 - F2): beside F1 as P is beside F2
+        st.reconstruction = Reconstruction(target=target, theta_p=theta_p, start=t, drift_left=drift_left,
+                                           line_leader=line_leader, via_offset=via)
+        st.timers.last_fix = t
+        self._undo = None  # this request is the way back, not a Form Change
+        self._request = FormationChange(
+            follower=self.agent, leader=leader, distance=d_ref, bearing=gamma_ref, shape_code=shape
+        )
+        self._log(t, f"N-r start: {self.agent} reconstructs the formation behind {leader}")
+
+    def _answer(self, packet: SensorPacket, t: float, pose: np.ndarray) -> None:
+        """Read from the packet whether the env granted the last request; undo a refused Form Change."""
+        req, self._pending = self._pending, None
+        if self._retry is not None and t >= self._retry[1] and self._request is None:
+            self._request, self._retry = self._retry[0], None
+        if req is None:
+            return
+        if roles.request_granted(packet, req):
+            self._undo = None
+            return
+        self.refusals += 1
+        if self._undo is not None:  # the request was a Form Change
+            self.state, self.est, self._line_rel, self._free_side = self._undo
+            self._undo = None
+            self._predict_outside_nf(pose)  # the step the undone Form Change took
+            self._log(t, f"Form Change refused: {self.agent} keeps following {self.state.leader}")
+        else:  # back to the original slot (N-r): the env keeps the Line slot for now; ask again
+            self._retry = (req, t + RETRY_TIME)
+            self._log(t, f"N-r request refused: {self.agent} asks again in {RETRY_TIME:g} s")
+
+    # --------------------------------------------------- N-r: Position Approach
+    def _approach_step(self, t: float, pose: np.ndarray, previous_flag: int) -> tuple[float, float] | None:
+        """One N-r-mode step (Eqs. 7-9, drift by Eq. 8): (v [m/s], omega [rad/s]) towards P, or None once
+        P is reached (the follower tracks its original leader again; N-f takes this step)."""
+        cfg = self.cfg
+        st = self.state
+        rec = st.reconstruction
+        # L (and with it P and the old Line leader) slows down in F-mode and stops at its goal
+        v_drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
+        if previous_flag == FLAG_NR and v_drift > 0.0:
+            rec.target = approach.drift_target(rec.target, rec.theta_p, v_drift, self.dt)  # Eq. 8
+        rec.drift_left -= v_drift * self.dt
+        if rec.line_leader is not None:  # Move Prediction of the old Line leader (Eq. 6)
+            x, y, th = rec.line_leader
+            rec.line_leader = np.array([x + v_drift * self.dt * math.cos(th), y + v_drift * self.dt * math.sin(th),
+                                        th])
+        if cfg.use_move_prediction:
+            self.est.move_predict()
+        dist = float(np.hypot(*(rec.target - pose[:2])))
+        along = float(np.dot(rec.target - pose[:2], [math.cos(rec.theta_p), math.sin(rec.theta_p)]))
+        abreast = rec.via_offset is None and along <= cfg.nr_reach_distance and dist <= cfg.nr_abreast_reach
+        if dist <= cfg.nr_reach_distance or abreast or t - rec.start >= cfg.nr_timeout:
+            st.reconstruction = None
+            self._reconstructed = True
+            self._log(t, f"Reconstruction done: {self.agent} tracks {st.leader} again")
+            # at P the follower is in its slot: its leader is where its references put it (as at
+            # the start, [S0] IV); the Eq. 9 estimate only bridged the approach [RECON]
+            self.est.reassign(fix_from_measurement(pose, st.d_ref, st.gamma_ref), self.est.theta, cfg.v0)
+            _, g = self._leader_geometry(pose)
+            st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
+        else:
+            st.flag = FLAG_NR
+            aim = rec.target
+            if rec.via_offset is not None:  # side step first: the straight line to P grazes the Line leader
+                aim = rec.target + rec.via_offset
+                if float(np.hypot(*(aim - pose[:2]))) <= cfg.nr_via_reach:
+                    rec.via_offset = None
+                    aim = rec.target
+            bearing = None
+            u = np.array([math.cos(rec.theta_p), math.sin(rec.theta_p)])
+            if rec.via_offset is None and rec.line_leader is not None and cfg.nr_cut_angle > 0.0:
+                # last leg: never cut towards the old Line leader by more than nr_cut_angle [RECON]
+                off = rec.line_leader[:2] - pose[:2]
+                side = 1.0 if float(u[0] * off[1] - u[1] * off[0]) > 0 else -1.0
+                bearing = approach.clamped_bearing(math.atan2(aim[1] - pose[1], aim[0] - pose[0]),
+                                                   rec.theta_p, side, cfg.nr_cut_angle)
+            v, w = approach.approach_command(pose, aim, cfg.v_max, cfg.nr_gain_heading, bearing)
+            if rec.via_offset is None:  # arrive at P at its own speed, not at v_max [RECON]
+                drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
+                v = min(v, drift + cfg.nr_arrive_gain * max(0.0, float(np.dot(rec.target - pose[:2], u))))
+            if rec.line_leader is not None:  # do not close on the Line leader while passing it [RECON]
+                rel = rec.line_leader[:2] - pose[:2]
+                c = math.cos(float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2])))
+                if float(np.hypot(rel[0], rel[1])) < cfg.line_distance + cfg.gate and c > 0.1:
+                    v = min(v, cfg.v0 / c)
+            return v, float(np.clip(w, -cfg.omega_avoid, cfg.omega_avoid))
+        return None
+
+    # ------------------------------------------------------------- requests
+    def pop_request(self) -> FormationChange | None:
+        """The request made this step (the runner passes it to the env), or None; the next packet
+        says whether it was granted."""
+        req, self._request = self._request, None
+        if req is not None:
+            self._pending = req
+        return req
