@@ -39,14 +39,15 @@ ARMS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
-def run_arms(worlds: int, progress: bool, arms: list[str] | None = None, scenario: str = SCENARIO) -> dict[str, Sweep]:
-    """One sweep per arm over seeds 0..worlds-1."""
+def run_arms(worlds: int, progress: bool, arms: list[str] | None = None, scenario: str = SCENARIO,
+             workers: int = 1) -> dict[str, Sweep]:
+    """One sweep per arm over seeds 0..worlds-1 (batched core runs over ``workers`` processes)."""
     out = {}
     for arm in arms or list(ARMS):
         policy, overrides = ARMS[arm]
         params = {policy: overrides} if overrides else None
         out[arm] = sweep(scenario, range(worlds), label=arm, follower_policy=policy, policy_params=params,
-                         progress=progress)
+                         progress=progress, workers=workers)
     return out
 
 
@@ -95,13 +96,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default=SCENARIO, help="the random family (default) or another scenario")
     parser.add_argument("--arms", nargs="*", default=None, choices=list(ARMS), help="subset of arms")
     parser.add_argument("--out", default="outputs/fujimori2018_ablation")
+    parser.add_argument("--workers", type=int, default=1, help="processes (each runs batches of worlds)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     if args.worlds < 1:
         raise SystemExit(f"--worlds = {args.worlds}: must be >= 1")
+    if args.workers < 1:
+        raise SystemExit(f"--workers = {args.workers}: must be >= 1")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = run_arms(args.worlds, not args.no_progress, args.arms, args.scenario)
+    results = run_arms(args.worlds, not args.no_progress, args.arms, args.scenario, args.workers)
     text = table(results)
     (out / "ablation.md").write_text(text + "\n")
     plot(results, out / "ablation.png", args.scenario)

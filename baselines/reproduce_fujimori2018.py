@@ -17,7 +17,7 @@ seed: a successful one whose Form Change time is nearest the median of the succe
   (17.2 s, 40.0 s, 49.4 s);
 * ``metrics.json``: the episode summary.
 
-Usage: ``python baselines/reproduce_fujimori2018.py [--seeds 30] [--out DIR] [--seed N] [--previous]``.
+Usage: ``python baselines/reproduce_fujimori2018.py [--seeds 30] [--out DIR] [--seed N] [--previous] [--workers N]``.
 """
 
 from __future__ import annotations
@@ -242,43 +242,44 @@ def event_table(events: dict[str, float | None], stats: dict[str, tuple[float, f
     return "\n".join(lines)
 
 
-def typical_seed(results: dict[int, Any], outcomes: dict[int, Any]) -> int:
+def typical_seed(outcomes: dict[int, Any]) -> int:
     """The successful seed whose Form Change time is closest to the median over successful seeds
     (ties: the lower seed); the first seed when none succeeded."""
     ok = [s for s, o in outcomes.items() if o.success and "Form Change" in o.events]
     if not ok:
-        return min(results)
+        return min(outcomes)
     med = float(np.median([outcomes[s].events["Form Change"] for s in ok]))
     return min(ok, key=lambda s: (abs(outcomes[s].events["Form Change"] - med), s))
 
 
 def main(argv: list[str] | None = None) -> int:
-    from formation_env.policies.navigator.evaluation import judge, mean_ci, wilson_interval
-    from formation_env.progress import Progress
+    from formation_env.policies.navigator.evaluation import mean_ci, sweep, wilson_interval
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="outputs/fujimori2018", help="output directory")
     parser.add_argument("--seeds", type=int, default=30, help="episodes (seeds 0..N-1) for the rates and event times")
     parser.add_argument("--seed", type=int, default=None, help="plot this seed instead of the typical one")
     parser.add_argument("--previous", action="store_true", help="run the previous algorithm (Fig. 3)")
+    parser.add_argument("--workers", type=int, default=1, help="processes (each runs batches of seeds)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     if args.seeds < 1:
         raise SystemExit(f"--seeds = {args.seeds}: must be >= 1")
+    if args.workers < 1:
+        raise SystemExit(f"--workers = {args.workers}: must be >= 1")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results: dict[int, Any] = {}
-    outcomes: dict[int, Any] = {}
-    with Progress(args.seeds, enabled=not args.no_progress, desc="reproduce", unit="episode") as bar:
-        for s in range(args.seeds):
-            results[s] = run(seed=s, previous=args.previous)
-            outcomes[s] = judge(results[s])
-            bar.update(f"seed {s}")
+    follower = "navigator-previous" if args.previous else "navigator"
+    # the rates and event times: the seeds as batched core runs (equal to per-seed run_episode), then the
+    # plotted seed once more with its full log
+    swept = sweep(SCENARIO, range(args.seeds), label="reproduce", follower_policy=follower,
+                  progress=not args.no_progress, workers=args.workers)
+    outcomes: dict[int, Any] = dict(zip(swept.seeds, swept.outcomes))
     wins = sum(o.success for o in outcomes.values())
     lo, hi = wilson_interval(wins, args.seeds)
     stats = {name: mean_ci(o.events.get(name, math.nan) for o in outcomes.values()) for name in PAPER_EVENTS}
-    seed = args.seed if args.seed is not None else typical_seed(results, outcomes)
-    result = results[seed] if seed in results else run(seed=seed, previous=args.previous)
+    seed = args.seed if args.seed is not None else typical_seed(outcomes)
+    result = run(seed=seed, previous=args.previous)
     cfg = formation_env.load_scenario(SCENARIO)
     events = make_figures(result, out, cfg)
     with open(out / "events.csv", "w", newline="") as fh:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections import Counter
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -150,28 +150,72 @@ class Sweep:
         return text
 
 
+def judged_episodes(
+    scenario: Any,
+    seeds: Sequence[int],
+    follower_policy: str = "navigator",
+    leader_policy: str = "navigator-leader",
+    policy_params: Mapping[str, Mapping[str, Any]] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> list[Outcome]:
+    """Judge one episode per seed, all seeds as one batched core run (:func:`~formation_env.episode_batch.
+    run_episodes`, which equals ``run_episode`` seed by seed); only what :func:`judge` reads is logged."""
+    from formation_env.episode_batch import run_episodes
+
+    results = run_episodes(scenario, follower_policy, list(seeds), leader_policy=leader_policy,
+                           policy_params=policy_params, log_fields=("time", "pair_error"), status=True,
+                           **dict(overrides or {}))
+    return [judge(r) for r in results]
+
+
 def sweep(
     scenario: Any,
     seeds: Iterable[int],
     label: str = "",
-    follower_policy: Any = "navigator",
-    leader_policy: Any = "navigator-leader",
+    follower_policy: str = "navigator",
+    leader_policy: str = "navigator-leader",
     policy_params: Mapping[str, Mapping[str, Any]] | None = None,
     progress: bool = False,
+    batch: int = 16,
+    workers: int = 1,
     **overrides: Any,
 ) -> Sweep:
-    """Run one episode per seed (one process) and judge each."""
-    from formation_env.episode import run_episode
+    """Run one episode per seed and judge each.
+
+    The seeds run in batches of ``batch`` worlds through one batched core each (results equal per-seed
+    ``run_episode`` runs), spread over ``workers`` processes (``spawn``).
+
+    Raises:
+        ConfigError: ``batch`` or ``workers`` not a positive integer.
+    """
+    from formation_env.errors import ConfigError
     from formation_env.progress import Progress
 
+    for name, value in (("batch", batch), ("workers", workers)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"sweep {name} must be a positive integer, got {value!r}")
     seeds = list(seeds)
-    outcomes = []
+    chunks = [seeds[i:i + batch] for i in range(0, len(seeds), batch)]
+    args = (follower_policy, leader_policy, policy_params, overrides)
+    outcomes: list[Outcome] = []
     with Progress(len(seeds), enabled=progress, desc=label or "episodes", unit="episode") as bar:
-        for s in seeds:
-            res = run_episode(scenario, follower_policy, leader_policy=leader_policy, seed=s,
-                              policy_params=policy_params, **overrides)
-            outcomes.append(judge(res))
-            bar.update(f"seed {s}")
+        if workers == 1 or len(chunks) == 1:
+            done: Iterable[list[Outcome]] = (judged_episodes(scenario, c, *args) for c in chunks)
+            for chunk, out in zip(chunks, done):
+                outcomes += out
+                for s in chunk:
+                    bar.update(f"seed {s}")
+        else:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx) as pool:
+                futures = [pool.submit(judged_episodes, scenario, c, *args) for c in chunks]
+                for chunk, fut in zip(chunks, futures):  # in seed order
+                    outcomes += fut.result()
+                    for s in chunk:
+                        bar.update(f"seed {s}")
     return Sweep(label or str(scenario), outcomes, seeds)
 
 
@@ -187,6 +231,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--followers", type=int, default=None, help="1 to 4 followers (Fujimori wedge)")
     ap.add_argument("--mirror", action="store_true", help="mirror the obstacles about L's path")
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--batch", type=int, default=16, help="worlds per batched core run")
+    ap.add_argument("--workers", type=int, default=1, help="processes")
     args = ap.parse_args(argv)
     if "-" in args.seeds:
         a, b = args.seeds.split("-")
@@ -205,7 +251,8 @@ def main(argv: list[str] | None = None) -> None:
         scenario = scenario_variant(args.scenario, args.followers, args.mirror)
     result = sweep(scenario, seeds, label=(f"{args.scenario} f={args.followers} mirror={args.mirror} "
                           f"noise={args.noise_scale} {args.policy} {args.set}"), follower_policy=args.policy,
-                   policy_params=pp, progress=args.progress, **overrides)
+                   policy_params=pp, progress=args.progress, batch=args.batch, workers=args.workers,
+                   **overrides)
     print(result.summary())
     for s, o in zip(result.seeds, result.outcomes):
         if not o.success:
