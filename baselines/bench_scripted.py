@@ -13,6 +13,11 @@ One run measures, each case next to the core stepped with zero actions at the sa
     ``formation-env bench``'s runner (``run_bench``, 2 worker processes, seeds batched), against the
     core alone with zero actions over the same worlds and steps in the same 2-process layout.
     Target: <= 30 s on 2 cores.
+(4) The navigator (``navigator`` followers behind ``navigator-leader``): ``run_episode`` at B = 1 on
+    ``fujimori2018_large_obstacle`` against the core alone with zero actions for the same steps (target
+    <= 2), and ``--nav-worlds`` (default 1,000) worlds of ``fujimori2018_large_obstacle_random`` through
+    the navigator sweep (batched core runs of 50 worlds, 2 worker processes; target <= 2 minutes), with
+    the success rate. The navigator still steps per world in Python (issue 14 left open).
 
 Method: ``time.perf_counter``; (1) and (2) interleave their repetitions (scripted, core, scripted, ...)
 and keep the best of each, so a slow phase of a shared machine hits both alike; ratios are taken
@@ -23,6 +28,7 @@ Usage::
     python baselines/bench_scripted.py                # everything (about 2-4 minutes on 2 cores)
     python baselines/bench_scripted.py --quick        # shorter (1), (2); (3) with 20 seeds
     python baselines/bench_scripted.py --skip-seeds   # without (3)
+    python baselines/bench_scripted.py --only-navigator --nav-worlds 200   # just (4), 200 worlds
 """
 
 from __future__ import annotations
@@ -61,14 +67,8 @@ def best_of(runs: list[Callable[[], None]], reps: int) -> list[float]:
 
 
 def core_episode(steps: int) -> None:
-    """The PettingZoo env with zero actions for ``steps`` steps (one episode)."""
-    from formation_env.pettingzoo_env import FormationParallelEnv
-
-    env = FormationParallelEnv(SCENARIO, max_cycles=steps)
-    env.reset(seed=0)
-    zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}
-    while env.agents:
-        env.step(zero)
+    """The PettingZoo env of the Lissajous with zero actions for ``steps`` steps (one episode)."""
+    core_episode_of(SCENARIO, steps)
 
 
 def case_episode(steps: int, reps: int) -> list[tuple[str, float, float, float]]:
@@ -149,16 +149,70 @@ def case_seeds(n_seeds: int, law: str, workers: int = 2) -> tuple[float, float, 
                              "mde_mean_mm": float(mde.mean()), "mde_ci95_mm": float(half)}
 
 
+def core_episode_of(scenario: str, steps: int) -> None:
+    """The PettingZoo env of ``scenario`` with zero actions for ``steps`` steps."""
+    from formation_env.pettingzoo_env import FormationParallelEnv
+
+    env = FormationParallelEnv(scenario, max_cycles=steps)
+    env.reset(seed=0)
+    zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}
+    while env.agents:
+        env.step(zero)
+
+
+def case_navigator_episode(reps: int) -> tuple[float, float, int]:
+    """(navigator episode [s], core alone for the same steps [s], steps) on the packaged Fujimori world."""
+    import formation_env
+
+    scenario = "fujimori2018_large_obstacle"
+    res = formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=0)
+    steps = len(res.log.actions)
+    nav, core = best_of([lambda: formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader",
+                                                           seed=0),
+                         lambda: core_episode_of(scenario, steps)], reps)
+    return nav, core, steps
+
+
+def case_navigator_worlds(worlds: int, workers: int = 2) -> tuple[float, object]:
+    """Wall time [s] and the sweep of ``worlds`` random-family worlds (seeds 0..worlds-1)."""
+    from formation_env.policies.navigator.evaluation import sweep
+
+    t0 = time.perf_counter()
+    result = sweep("fujimori2018_large_obstacle_random", range(worlds), batch=50, workers=workers)
+    return time.perf_counter() - t0, result
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter cases; (3) with 20 seeds")
     ap.add_argument("--skip-seeds", action="store_true", help="skip case (3)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds of case (3) (default 100, 20 with --quick)")
+    ap.add_argument("--skip-navigator", action="store_true", help="skip case (4)")
+    ap.add_argument("--only-navigator", action="store_true", help="run case (4) only")
+    ap.add_argument("--nav-worlds", type=int, default=1000, help="random-family worlds of case (4)")
     args = ap.parse_args(argv)
+    if args.nav_worlds < 1:
+        raise SystemExit(f"--nav-worlds = {args.nav_worlds}: must be >= 1")
     steps, reps, vec_steps = (300, 2, 100) if args.quick else (1000, 3, 300)
     print_machine(machine_info())
     print("note: the machine is shared with other jobs; ratios compare cases measured in the same run\n")
 
+    if not args.only_navigator:
+        run_laws(args, steps, reps, vec_steps)
+    if not args.skip_navigator:
+        print(f"\n== (4) navigator, B = 1 episode (best of {reps}, interleaved) and {args.nav_worlds} random-family "
+              "worlds ==")
+        nav, core, n_steps = case_navigator_episode(reps)
+        print(f"run_episode navigator, fujimori2018_large_obstacle seed 0, {n_steps} steps: {nav:.3f} s; core alone "
+              f"{core:.3f} s; ratio {nav / core:.2f}; target <= 2")
+        wall, result = case_navigator_worlds(args.nav_worlds)
+        print(f"sweep of {args.nav_worlds} worlds (batches of 50, 2 workers): {wall:.1f} s; target <= 120 s")
+        print(result.summary())  # type: ignore[attr-defined]
+    return 0
+
+
+def run_laws(args: argparse.Namespace, steps: int, reps: int, vec_steps: int) -> None:
+    """Cases (1)-(3): the Recker laws."""
     print(f"== (1) run_episode, B = 1, {SCENARIO}, {steps} steps (best of {reps}, interleaved) ==")
     print(f"{'law':<10} {'scripted [s]':>12} {'core-only [s]':>13} {'ratio':>7} {'target':>7} "
           f"{'per-world ref [s]':>17} {'ref ratio':>9}")
@@ -180,7 +234,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"core alone, zero actions, same worlds and steps, 2 processes: {core_s:.1f} s; "
               f"ratio {bench_s / core_s:.2f}")
         print(f"MDE over the seeds: {info['mde_mean_mm']:.3f} +- {info['mde_ci95_mm']:.3f} mm (mean, 95 % CI)")
-    return 0
 
 
 if __name__ == "__main__":
