@@ -6,7 +6,8 @@ world variant ``eval.worlds[seed % len(worlds)]``). The seed fixes the world's d
 sensor and estimation noise) exactly as in ``formation_env.run_episode``; scripted agents get their
 generators from the same ``[seed, 1]`` stream, so a scripted row here is identical to
 ``run_episode(scenario, policy, seed=seed, **world_overrides(cfg, seed))``. Learning agents act with
-``model.predict(obs, deterministic=True)``; the other agents run the config's scripted policies.
+``model.predict(obs, deterministic=True)`` (on the last ``frame_stack`` observations where the config
+stacks them, as in training); the other agents run the config's scripted policies.
 
 Reported per episode and per method (mean with a 95 % interval; several ``--model`` with the same
 label are the training seeds of one method, and the interval is then taken over their means):
@@ -241,7 +242,8 @@ def evaluate(
             for seed in seeds:
                 t0 = time.perf_counter()
                 world, ov = held_out_world(cfg, seed)
-                summary = run_model_episode(model, world, seed, who, **pol, **{**ov, **extra})
+                summary = run_model_episode(model, world, seed, who, **pol, frame_stack=int(cfg["frame_stack"]),
+                                            **{**ov, **extra})
                 rows.append(episode_row(label, summary, roles, has_goal, str(path) if path is not None else ""))
                 line = (f"  {label:>28s} seed {seed}: MDE {rows[-1]['mde_mm']:.1f} mm, "
                         f"MAX {rows[-1]['max_mm']:.1f} mm, collisions {rows[-1]['collisions']} "

@@ -53,14 +53,16 @@ DEFAULTS: dict[str, Any] = {
     "policy_features": "none",
     "target_reward": {"weight": 0.0, "scale": 0.1},
     "lr_schedule": "constant",
-    "eval": {"every_steps": 0, "seeds": [1000], "test_seeds": [], "overrides": {}, "worlds": [{}]},
+    "frame_stack": 1,
+    "eval": {"every_steps": 0, "seeds": [1000], "test_seeds": [], "overrides": {}, "worlds": [{}], "select": "mde"},
     "checkpoint_every": 0,
     "wall_budget_s": 0,
     "stop_after_steps": 0,
 }
 VIEWS = ("native", "supersuit", "follower")
 ALGOS = ("ppo", "sac")
-EVAL_KEYS = ("every_steps", "overrides", "seeds", "test_seeds", "worlds")
+EVAL_KEYS = ("every_steps", "overrides", "seeds", "select", "test_seeds", "worlds")
+SELECT = ("mde", "success")
 
 
 # --------------------------------------------------------------------------------------------
@@ -101,6 +103,8 @@ def _check_eval(cfg: Mapping[str, Any]) -> None:
         raise ConfigError(f"config.eval.worlds must be a non-empty list of override mappings, got {worlds!r}")
     if not isinstance(ev["overrides"], Mapping):
         raise ConfigError(f"config.eval.overrides must be a mapping, got {ev['overrides']!r}")
+    if ev["select"] not in SELECT:
+        raise ConfigError(f"config.eval.select must be one of {list(SELECT)}, got {ev['select']!r}")
 
 
 def _check_target_reward(cfg: Mapping[str, Any]) -> None:
@@ -141,7 +145,7 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         raise ConfigError(f"config.algo must be one of {list(ALGOS)}, got {cfg['algo']!r}")
     if cfg["view"] not in VIEWS:
         raise ConfigError(f"config.view must be one of {list(VIEWS)}, got {cfg['view']!r}")
-    for key in ("num_worlds", "total_steps", "torch_threads"):
+    for key in ("num_worlds", "total_steps", "torch_threads", "frame_stack"):
         v = cfg[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ConfigError(f"config.{key} must be an integer >= 1, got {v!r}")
@@ -294,6 +298,44 @@ def load_model(path: str | Path, algo: str) -> Any:
     return cls.load(str(path), device="cpu")
 
 
+class FrameStackModel:
+    """A model that acts on the last ``n_stack`` observations of each agent, concatenated oldest first.
+
+    The evaluation twin of SB3's ``VecFrameStack`` (which :func:`train.build_train_env` puts around the
+    training env when ``frame_stack`` > 1): the stack starts as zeros with the first observation in
+    the newest slot, and every call shifts the frames one slot older and writes the new observation.
+    Make one per episode (the stack is the episode's memory); the rows must keep their order.
+    """
+
+    def __init__(self, model: Any, n_stack: int) -> None:
+        self.model, self.n_stack = model, int(n_stack)
+        self.stack: np.ndarray | None = None
+
+    def predict(self, observations: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """(K, D) observations of this step -> the model's actions on the (K, n_stack * D) stack."""
+        obs = np.asarray(observations, dtype=np.float32)
+        d = obs.shape[1]
+        if self.stack is None:
+            self.stack = np.zeros((obs.shape[0], self.n_stack * d), dtype=np.float32)
+        elif self.stack.shape != (obs.shape[0], self.n_stack * d):
+            raise ConfigError(f"FrameStackModel: observations {obs.shape} do not fit the stack {self.stack.shape}")
+        self.stack = np.roll(self.stack, -d, axis=1)
+        self.stack[:, -d:] = obs
+        return self.model.predict(self.stack, deterministic=deterministic)
+
+
+def selection_key(record: Mapping[str, Any], select: str) -> tuple[float, ...]:
+    """The key a checkpoint's validation record is ranked by (smaller is better).
+
+    ``mde``: the validation MDE [mm]; ``success``: the higher validation success rate first, then the
+    lower MDE (for tasks where the early collisions of a poor policy make its MDE look low).
+    """
+    if select not in SELECT:
+        raise ConfigError(f"eval.select must be one of {list(SELECT)}, got {select!r}")
+    mde = float(record["mde_mm"])
+    return (mde,) if select == "mde" else (-float(record["success"]), mde)
+
+
 def run_model_episode(
     model: Any,
     scenario: Any,
@@ -303,13 +345,16 @@ def run_model_episode(
     leader_policy: Any = None,
     policy_params: Mapping[str, Any] | None = None,
     deterministic: bool = True,
+    *,
+    frame_stack: int = 1,
     **overrides: Any,
 ) -> dict[str, Any]:
     """One episode: ``model`` drives the learning agents (shared policy), scripted policies the rest.
 
     ``model`` needs ``predict(obs (K, D), deterministic) -> (actions (K, 2), state)`` (any SB3
     model); with no learning agents (``learning_agents=[]``) it is not called and the episode equals
-    ``formation_env.run_episode`` with the same policies and seed.
+    ``formation_env.run_episode`` with the same policies and seed. ``frame_stack`` > 1: the model
+    acts on the last ``frame_stack`` observations (:class:`FrameStackModel`, fresh for this episode).
 
     Returns the episode summary (``mde`` [m], ``max`` [m], ``collisions``, ...) with per-agent
     ``returns``, ``seed`` and ``scenario``.
@@ -323,7 +368,10 @@ def run_model_episode(
     scripted = [a for a in agents if a not in learners]
     chosen: dict[str, Any] = dict(scripted_policy_names(cfg, agents, scripted, policies, leader_policy))
     if learners:
-        chosen.update(dict.fromkeys(learners, ModelPolicy(model, deterministic=deterministic)))
+        if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
+            raise ConfigError(f"frame_stack must be an integer >= 1, got {frame_stack!r}")
+        actor = FrameStackModel(model, frame_stack) if frame_stack > 1 else model
+        chosen.update(dict.fromkeys(learners, ModelPolicy(actor, deterministic=deterministic)))
     result = run_episode(cfg, chosen, seed=seed, policy_params=policy_params)
     summary = dict(result.metrics)
     summary.pop("policies", None)

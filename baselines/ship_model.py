@@ -5,7 +5,8 @@ Usage::
     python baselines/ship_model.py runs/lissajous_ppo [--name lissajous_ppo] [--out baselines/models]
 
 Among the run's ``seed_*`` folders it takes the one with the lowest **validation** MDE
-(``best_mde_mm`` of ``summary.json``, measured on ``eval.seeds``, never on the test seeds) and copies
+(``best_mde_mm`` of ``summary.json``, measured on ``eval.seeds``, never on the test seeds; with
+``eval.select: success`` the highest validation success rate first, ``rl_common.selection_key``) and copies
 its ``best_model.zip`` to ``<out>/<name>.zip``. Beside it, ``<name>.json`` holds the commit and library
 versions the run started from, the resolved config, the seed, the steps, the wall and CPU times, and
 the validation MDE of every seed. ``VecNormalize`` (when used) scales only the reward during training,
@@ -31,6 +32,10 @@ if str(ROOT) not in sys.path:
 from formation_env.errors import ConfigError  # noqa: E402
 from formation_env.files import atomic_write_text  # noqa: E402
 
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rl_common import selection_key  # noqa: E402
+
 
 def ship(run_root: str | Path, name: str, out: str | Path) -> dict[str, Any]:
     """Copy the lowest-validation-MDE seed's ``best_model.zip`` of ``run_root`` and write its metadata."""
@@ -39,7 +44,15 @@ def ship(run_root: str | Path, name: str, out: str | Path) -> dict[str, Any]:
     if not seeds:
         raise ConfigError(f"run {str(run_root)!r} holds no seed_*/summary.json")
     summaries = {p: json.loads((p / "summary.json").read_text()) for p in seeds}
-    best = min(seeds, key=lambda p: float(summaries[p].get("best_mde_mm") or float("inf")))
+    select = str(summaries[seeds[0]].get("select", "mde"))
+
+    def rank(p: Path) -> tuple[float, ...]:
+        s = summaries[p]
+        if s.get("best_mde_mm") is None:
+            return (float("inf"), float("inf"))
+        return selection_key({"mde_mm": s["best_mde_mm"], "success": s.get("best_success") or 0.0}, select)
+
+    best = min(seeds, key=rank)
     s = summaries[best]
     cfg = yaml.safe_load((best / "config.yaml").read_text())
     out = Path(out)
@@ -48,7 +61,8 @@ def ship(run_root: str | Path, name: str, out: str | Path) -> dict[str, Any]:
     meta = {
         "model": f"{name}.zip",
         "source": str(best / "best_model.zip"),
-        "chosen_by": "lowest validation MDE (eval.seeds) over the training seeds",
+        "chosen_by": "lowest validation MDE (eval.seeds) over the training seeds" if select == "mde"
+        else "highest validation success rate, then lowest validation MDE (eval.seeds), over the training seeds",
         "commit": s.get("commit"),
         "versions": s.get("versions"),
         "seed": s["seed"],
@@ -58,6 +72,7 @@ def ship(run_root: str | Path, name: str, out: str | Path) -> dict[str, Any]:
         "steps_per_cpu_s": s.get("steps_per_cpu_s"),
         "stopped_by_budget": s.get("stopped_by_budget"),
         "best_validation_mde_mm": s.get("best_mde_mm"),
+        "best_validation_success": s.get("best_success"),
         "validation_mde_mm_by_seed": {int(summaries[p]["seed"]): summaries[p].get("best_mde_mm") for p in seeds},
         "vecnormalize": "reward only (norm_obs false): not needed to run the policy" if cfg.get("normalize_reward")
         else None,

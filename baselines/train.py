@@ -35,8 +35,12 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
                     (:class:`formation_env.wrappers.FormationFeaturesExtractor`: a parameter-free
                     layer that appends the own-frame target error and feed-forward velocity
                     computed from the observation's leader and reference blocks)
+``frame_stack``     n >= 1: the policy sees its last n observations, concatenated (SB3's
+                    ``VecFrameStack`` in training, :class:`rl_common.FrameStackModel` in evaluations)
 ``eval``            ``every_steps``, ``seeds`` (held out), ``overrides`` (evaluation-only scenario
-                    overrides, e.g. the real task when training on a variant)
+                    overrides, e.g. the real task when training on a variant), ``select``
+                    (``best_model.zip`` = lowest validation MDE, ``mde``, or highest validation
+                    success then lowest MDE, ``success``)
 ``checkpoint_every`` steps between checkpoints (0: none)
 ``wall_budget_s``   stop training (and save) after this many seconds (0: no limit)
 ``stop_after_steps`` stop (and save) at this many steps while the schedules still use
@@ -77,6 +81,7 @@ from rl_common import (  # noqa: E402
     held_out_world,
     load_config,
     run_model_episode,
+    selection_key,
     summarise,
     train_overrides,
     train_world,
@@ -94,7 +99,7 @@ __all__ = ["DEFAULTS", "load_config", "train", "build_train_env", "build_model",
 # --------------------------------------------------------------------------------------------
 def build_train_env(cfg: Mapping[str, Any], seed: int) -> Any:
     """The SB3 VecEnv of the configured view (seeded for the first reset)."""
-    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecCheckNan, VecFrameStack, VecMonitor, VecNormalize
 
     from formation_env import wrappers
 
@@ -144,6 +149,8 @@ def build_train_env(cfg: Mapping[str, Any], seed: int) -> Any:
         dt = float(load_scenario(scenario, **ov).dt)
         env = target_reward_wrapper(env, float(cfg["target_reward"]["weight"]), float(cfg["target_reward"]["scale"]),
                                     dt, feats)
+    if cfg["frame_stack"] > 1:  # evaluations stack the same way (rl_common.FrameStackModel)
+        env = VecFrameStack(env, n_stack=int(cfg["frame_stack"]))
     if cfg["check_nan"]:
         env = VecCheckNan(env, raise_exception=True)
     if cfg["normalize_reward"]:
@@ -188,7 +195,9 @@ def _eval_callback_class() -> type:
             self.cfg, self.out, self.every, self.budget_s = cfg, out, every, budget_s
             self.stop_after = int(cfg.get("stop_after_steps", 0))
             self.next_eval = every if every > 0 else None
-            self.best = float("inf")
+            self.best = float("inf")  # validation MDE [mm] of the kept (best) model
+            self.best_key: tuple[float, ...] | None = None  # its rl_common.selection_key
+            self.best_success: float | None = None
             self.t0 = time.perf_counter()
             self.eval_time = 0.0
             self.eval_cpu = 0.0  # process CPU time [s] spent in evaluations
@@ -226,6 +235,7 @@ def _eval_callback_class() -> type:
                     self.cfg["leader_policy"],
                     self.cfg["policy_params"],
                     True,
+                    frame_stack=int(self.cfg["frame_stack"]),
                     **ov,
                 )
                 rows.append(episode_row("model", summary, roles, sc.task.goal is not None))
@@ -244,8 +254,9 @@ def _eval_callback_class() -> type:
                 w = csv.DictWriter(fh, fieldnames=list(rec))
                 w.writeheader()
                 w.writerows(self.history)  # the whole curve so far, renamed into place atomically
-            if rec["mde_mm"] < self.best:
-                self.best = rec["mde_mm"]
+            key = selection_key(rec, self.cfg["eval"]["select"])
+            if self.best_key is None or key < self.best_key:
+                self.best, self.best_key, self.best_success = rec["mde_mm"], key, rec["success"]
                 with atomic_path(self.out / "best_model.zip") as tmp:
                     self.model.save(tmp)
             return rec
@@ -359,6 +370,8 @@ def train(
         "stopped_by_budget": evaluator.stopped_by_budget,
         "final_eval": final,
         "best_mde_mm": evaluator.best if evaluator.history else None,
+        "best_success": evaluator.best_success,
+        "select": cfg["eval"]["select"],
     }
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     env.close()

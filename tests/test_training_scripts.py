@@ -294,3 +294,76 @@ def test_training_bar_counts_the_steps_learn_really_runs_and_shows_evaluations(t
     assert summary["timesteps"] == 600 and bar.total == 600 and bar.done == 600
     assert sum(lbl.startswith("evaluating (1 episodes)") for lbl in bar.labels) == 4  # 200, 400, 600, final
     assert any(lbl.startswith("eval MDE ") for lbl in bar.labels)
+
+
+def test_frame_stack_and_select_options_are_validated():
+    with pytest.raises(ConfigError, match=r"config.frame_stack must be an integer >= 1, got 0"):
+        train.load_config({"frame_stack": 0})
+    with pytest.raises(ConfigError, match=r"config.frame_stack must be an integer >= 1, got 'four'"):
+        train.load_config({"frame_stack": "four"})
+    with pytest.raises(ConfigError, match=r"config.eval.select must be one of \['mde', 'success'\], got 'return'"):
+        train.load_config({"eval": {"select": "return"}})
+    with pytest.raises(ConfigError, match=r"frame_stack must be an integer >= 1, got 0"):
+        rl_common.run_model_episode(object(), LISSAJOUS, 0, "followers", frame_stack=0, max_cycles=2)
+    with pytest.raises(ConfigError, match=r"eval.select must be one of"):
+        rl_common.selection_key({"mde_mm": 1.0, "success": 1.0}, "best")
+
+
+def test_selection_key_ranks_success_before_mde():
+    early_crash = {"mde_mm": 20.0, "success": 0.0}
+    survives = {"mde_mm": 60.0, "success": 0.5}
+    assert rl_common.selection_key(early_crash, "mde") < rl_common.selection_key(survives, "mde")
+    assert rl_common.selection_key(survives, "success") < rl_common.selection_key(early_crash, "success")
+    assert rl_common.selection_key({"mde_mm": 50.0, "success": 0.5}, "success") < rl_common.selection_key(
+        survives, "success")
+
+
+def test_frame_stack_model_stacks_like_sb3_vec_frame_stack():
+    """The evaluation stack equals SB3's VecFrameStack stack (the training one) on the same observations."""
+    from gymnasium import spaces
+    from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
+
+    class Probe:
+        def __init__(self):
+            self.seen = []
+
+        def predict(self, obs, deterministic=True):
+            self.seen.append(obs.copy())
+            return np.zeros((obs.shape[0], 2)), None
+
+    rng = np.random.default_rng(0)
+    frames = rng.uniform(-1, 1, size=(6, 3, 4)).astype(np.float32)  # 6 steps, 3 agents, D = 4
+    ref = StackedObservations(3, 3, spaces.Box(-1.0, 1.0, (4,), np.float32))
+    probe = Probe()
+    model = rl_common.FrameStackModel(probe, 3)
+    expected = [ref.reset(frames[0]).copy()]
+    for t in range(1, 6):
+        expected.append(ref.update(frames[t], np.zeros(3, bool), [{}] * 3)[0].copy())
+    for t in range(6):
+        model.predict(frames[t])
+    for got, want in zip(probe.seen, expected):
+        np.testing.assert_array_equal(got, want)
+    assert probe.seen[0].shape == (3, 12) and not probe.seen[0][:, :8].any()
+    with pytest.raises(ConfigError, match="do not fit the stack"):
+        model.predict(frames[0][:2])
+
+
+def test_frame_stacked_policy_trains_and_evaluates(tmp_path):
+    """frame_stack 2: the trained policy takes 2 x 39 inputs, and evaluate.py feeds it stacked observations."""
+    cfg_path = _tiny_config(tmp_path, frame_stack=2, total_steps=200, train_variants=[{}], checkpoint_every=0,
+                            eval={"every_steps": 0, "seeds": [2], "select": "success"})
+    assert train.main([str(cfg_path), "--out", str(tmp_path), "--no-progress"]) == 0
+    run = tmp_path / "tiny" / "seed_3"
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(run / "best_model.zip"), device="cpu")
+    assert model.observation_space.shape == (78,)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["select"] == "success" and summary["best_success"] in (0.0, 1.0)
+    out = tmp_path / "ev"
+    assert evaluate.main(["--config", str(cfg_path), "--model", f"PPO={run / 'best_model.zip'}", "--seeds", "5",
+                          "--max-cycles", "10", "--out", str(out), "--name", "fs", "--no-progress"]) == 0
+    rows = list(csv.DictReader((out / "fs_episodes.csv").open()))
+    assert len(rows) == 1 and int(rows[0]["steps"]) == 10
+    with pytest.raises(ValueError):  # the unstacked observation does not fit the stacked policy
+        rl_common.run_model_episode(model, LISSAJOUS, 0, "followers", max_cycles=3, observation=OBS)
