@@ -30,6 +30,7 @@ from formation_env.config import load_scenario
 from formation_env.errors import ConfigError
 from formation_env.wrappers import episode_success, resolve_learning_agents, scripted_policy_names
 
+ROOT = Path(__file__).resolve().parents[1]  # relative config paths (init_model) are read from here
 DEFAULTS: dict[str, Any] = {
     "name": "run",
     "algo": "ppo",
@@ -54,6 +55,7 @@ DEFAULTS: dict[str, Any] = {
     "target_reward": {"weight": 0.0, "scale": 0.1},
     "lr_schedule": "constant",
     "frame_stack": 1,
+    "init_model": None,
     "eval": {"every_steps": 0, "seeds": [1000], "test_seeds": [], "overrides": {}, "worlds": [{}], "select": "mde"},
     "checkpoint_every": 0,
     "wall_budget_s": 0,
@@ -163,6 +165,9 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         )
     _check_eval(cfg)
     _check_target_reward(cfg)
+    init = cfg["init_model"]
+    if init is not None and (not isinstance(init, str) or not (ROOT / init).is_file() and not Path(init).is_file()):
+        raise ConfigError(f"config.init_model must be null or the path of a saved model file, got {init!r}")
     if cfg["policy_features"] not in ("none", "formation"):
         raise ConfigError(
             f"config.policy_features must be 'none' or 'formation', got {cfg['policy_features']!r}"
@@ -176,6 +181,14 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
     ):
         raise ConfigError("config.view 'follower' trains one agent: set learning_agents to one agent id")
     return cfg
+
+
+def init_model_path(cfg: Mapping[str, Any]) -> Path | None:
+    """``config.init_model`` as a path (relative to the repository root unless it exists as given)."""
+    init = cfg["init_model"]
+    if init is None:
+        return None
+    return Path(init) if Path(init).is_file() else ROOT / init
 
 
 def train_overrides(cfg: Mapping[str, Any], variant: Mapping[str, Any]) -> dict[str, Any]:

@@ -37,6 +37,8 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
                     computed from the observation's leader and reference blocks)
 ``frame_stack``     n >= 1: the policy sees its last n observations, concatenated (SB3's
                     ``VecFrameStack`` in training, :class:`rl_common.FrameStackModel` in evaluations)
+``init_model``      null, or a saved model (path; relative paths from the repository root) whose
+                    policy weights start the training (a warm start; the optimiser starts fresh)
 ``eval``            ``every_steps``, ``seeds`` (held out), ``overrides`` (evaluation-only scenario
                     overrides, e.g. the real task when training on a variant), ``select``
                     (``best_model.zip`` = lowest validation MDE, ``mde``, or highest validation
@@ -79,6 +81,7 @@ from rl_common import (  # noqa: E402
     episode_row,
     eval_scenario,
     held_out_world,
+    init_model_path,
     load_config,
     run_model_episode,
     selection_key,
@@ -176,7 +179,17 @@ def build_model(cfg: Mapping[str, Any], env: Any, seed: int, log_dir: str | None
             **kwargs.get("policy_kwargs", {}),
             **formation_policy_kwargs(scenario, **ov),
         }
-    return cls("MlpPolicy", env, seed=seed, device="cpu", tensorboard_log=log_dir, verbose=0, **kwargs)
+    model = cls("MlpPolicy", env, seed=seed, device="cpu", tensorboard_log=log_dir, verbose=0, **kwargs)
+    init = init_model_path(cfg)
+    if init is not None:  # warm start: the saved policy's weights (same observation and action spaces)
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        _, params, _ = load_from_zip_file(str(init), device="cpu")
+        try:
+            model.policy.load_state_dict(params["policy"])
+        except RuntimeError as exc:
+            raise ConfigError(f"config.init_model {str(init)!r} does not fit this config's policy: {exc}") from exc
+    return model
 
 
 def _eval_callback_class() -> type:

@@ -367,3 +367,24 @@ def test_frame_stacked_policy_trains_and_evaluates(tmp_path):
     assert len(rows) == 1 and int(rows[0]["steps"]) == 10
     with pytest.raises(ValueError):  # the unstacked observation does not fit the stacked policy
         rl_common.run_model_episode(model, LISSAJOUS, 0, "followers", max_cycles=3, observation=OBS)
+
+
+def test_init_model_warm_starts_from_the_saved_policy(tmp_path):
+    with pytest.raises(ConfigError, match=r"config.init_model must be null or the path of a saved model file, got 'no"):
+        train.load_config({"init_model": "nowhere.zip"})
+    with pytest.raises(ConfigError, match=r"config.init_model must be null or the path .*got 3"):
+        train.load_config({"init_model": 3})
+    cfg_path = _tiny_config(tmp_path, total_steps=200, train_variants=[{}], checkpoint_every=0,
+                            eval={"every_steps": 0, "seeds": []})
+    assert train.main([str(cfg_path), "--out", str(tmp_path), "--no-progress"]) == 0
+    saved = tmp_path / "tiny" / "seed_3" / "final_model.zip"
+    cfg = train.load_config(cfg_path, init_model=str(saved), seed=5)
+    model = train.build_model(cfg, train.build_train_env(cfg, 5), 5, None)
+    for p, q in zip((p.detach().numpy() for p in model.policy.parameters()), _params(saved)):
+        np.testing.assert_array_equal(p, q)
+    fresh = train.load_config(cfg_path, seed=5)
+    other = train.build_model(fresh, train.build_train_env(fresh, 5), 5, None)
+    assert any(not np.array_equal(p.detach().numpy(), q) for p, q in zip(other.policy.parameters(), _params(saved)))
+    stacked = train.load_config(cfg_path, init_model=str(saved), frame_stack=2)
+    with pytest.raises(ConfigError, match="does not fit this config's policy"):
+        train.build_model(stacked, train.build_train_env(stacked, 0), 0, None)
