@@ -38,7 +38,8 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
 ``frame_stack``     n >= 1: the policy sees its last n observations, concatenated (SB3's
                     ``VecFrameStack`` in training, :class:`rl_common.FrameStackModel` in evaluations)
 ``init_model``      null, or a saved model (path; relative paths from the repository root) whose
-                    policy weights start the training (a warm start; the optimiser starts fresh)
+                    policy weights start the training (a warm start; the optimiser and the
+                    exploration noise ``log_std`` start fresh, from ``policy_kwargs.log_std_init``)
 ``eval``            ``every_steps``, ``seeds`` (held out), ``overrides`` (evaluation-only scenario
                     overrides, e.g. the real task when training on a variant), ``select``
                     (``best_model.zip`` = lowest validation MDE, ``mde``, or highest validation
@@ -185,10 +186,16 @@ def build_model(cfg: Mapping[str, Any], env: Any, seed: int, log_dir: str | None
         from stable_baselines3.common.save_util import load_from_zip_file
 
         _, params, _ = load_from_zip_file(str(init), device="cpu")
+        # the exploration noise (log_std) restarts from policy_kwargs.log_std_init: a trained policy's
+        # has usually collapsed, and a warm start is made to explore what the first run did not
+        weights = {k: v for k, v in params["policy"].items() if k != "log_std"}
         try:
-            model.policy.load_state_dict(params["policy"])
+            missing, unexpected = model.policy.load_state_dict(weights, strict=False)
         except RuntimeError as exc:
             raise ConfigError(f"config.init_model {str(init)!r} does not fit this config's policy: {exc}") from exc
+        if unexpected or set(missing) - {"log_std"}:
+            raise ConfigError(f"config.init_model {str(init)!r} does not fit this config's policy: "
+                              f"missing {sorted(set(missing) - {'log_std'})}, unexpected {sorted(unexpected)}")
     return model
 
 

@@ -380,8 +380,15 @@ def test_init_model_warm_starts_from_the_saved_policy(tmp_path):
     saved = tmp_path / "tiny" / "seed_3" / "final_model.zip"
     cfg = train.load_config(cfg_path, init_model=str(saved), seed=5)
     model = train.build_model(cfg, train.build_train_env(cfg, 5), 5, None)
-    for p, q in zip((p.detach().numpy() for p in model.policy.parameters()), _params(saved)):
-        np.testing.assert_array_equal(p, q)
+    from stable_baselines3 import PPO
+
+    ref = PPO.load(str(saved), device="cpu").policy.state_dict()
+    got = model.policy.state_dict()
+    assert set(got) == set(ref)
+    for k in ref:
+        if k != "log_std":  # the exploration noise restarts from log_std_init
+            np.testing.assert_array_equal(got[k].numpy(), ref[k].numpy())
+    np.testing.assert_array_equal(got["log_std"].numpy(), 0.0)  # PPO's default log_std_init
     fresh = train.load_config(cfg_path, seed=5)
     other = train.build_model(fresh, train.build_train_env(fresh, 5), 5, None)
     assert any(not np.array_equal(p.detach().numpy(), q) for p, q in zip(other.policy.parameters(), _params(saved)))
