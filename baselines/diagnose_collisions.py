@@ -8,8 +8,9 @@ Usage::
 Runs the episodes of ``evaluate.py`` (same held-out worlds, same seeds, the config's
 ``frame_stack``) and prints, per seed: the world, the episode length [s], whether the leader reached
 the goal, the obstacle and robot collision counts, the robots whose last reward holds the collision
-penalty (the colliders), the collider's true position (x, y) [m] at the end, and the shortest range its
-own sonars measured [m] in the last 1 s and over the 5 s before that (what it saw coming). The
+penalty (the colliders), and for one of them (``described``: the first learning collider, else the
+first) its true position (x, y) [m] at the end and the shortest range its own sonars measured [m] in
+the last 1 s and over the 5 s before that (what it saw coming). The
 positions come from the episode log's ground truth; they are for this analysis only (no policy reads
 them). With ``--scripted NAME`` the followers run that scripted policy instead of the model.
 """
@@ -73,8 +74,9 @@ def diagnose(
             "robot_collisions": int(m.get("robot_collisions", 0)),
             "colliders": " ".join(colliders),
         }
-        if colliders:
-            i = agents.index(colliders[0])
+        if colliders:  # the first learning collider (a follower) if there is one, else the first collider
+            i = agents.index(next((a for a in colliders if a in learners), colliders[0]))
+            row["described"] = agents[i]
             r = np.where(np.isfinite(log.sonar_ranges[:, i]), log.sonar_ranges[:, i], np.inf)
             row.update(
                 x_m=round(float(log.true_pose[k, i, 0]), 3),

@@ -159,7 +159,7 @@ def test_target_error_is_zero_in_formation_and_grows_with_start_offsets():
 # --------------------------------------------------------------------------------------------
 # shipped models
 # --------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["lissajous_ppo", "fujimori_ppo"])
+@pytest.mark.parametrize("name", ["lissajous_ppo", "fujimori_ppo", "fujimori_ppo_stage1"])
 def test_shipped_model_has_its_provenance(name):
     meta = json.loads((MODELS / f"{name}.json").read_text())
     assert (MODELS / f"{name}.zip").is_file()
@@ -168,6 +168,16 @@ def test_shipped_model_has_its_provenance(name):
     assert meta["config"]["name"] == name
     cfg = rl_common.load_config(BASELINES / "configs" / f"{name}.yaml")
     assert meta["config"]["eval"] == json.loads(json.dumps(cfg["eval"]))  # the config it was trained with
+
+
+def test_evaluate_cli_on_the_shipped_fujimori_model(tmp_path):
+    """The shipped Fujimori model runs from its config (warm-start and selection keys included) on short episodes."""
+    code = evaluate.main(["--config", str(FUJI_CFG), "--model", f"PPO={MODELS / 'fujimori_ppo.zip'}",
+                          "--seeds", "100-101", "--max-cycles", "20", "--out", str(tmp_path), "--name", "fuji",
+                          "--no-progress"])
+    episodes = list(csv.DictReader((tmp_path / "fuji_episodes.csv").open()))
+    assert code == 0 and [int(r["seed"]) for r in episodes] == [100, 101]
+    assert all(0 < int(r["steps"]) <= 20 for r in episodes)
 
 
 def test_evaluate_cli_on_the_shipped_lissajous_model(tmp_path):

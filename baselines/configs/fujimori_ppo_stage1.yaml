@@ -1,4 +1,5 @@
-# (b) Two followers that see only their sonars and their own odometry (no communication, no goal)
+# (b) STAGE 1 of fujimori_ppo (the 3 M-step run shipped as baselines/models/fujimori_ppo_stage1.zip; fujimori_ppo.yaml
+# fine-tunes it). Two followers that see only their sonars and their own odometry (no communication, no goal)
 # keep the Fujimori et al. (2018) Triangle behind the navigator-leader past the large obstacle.
 # One shared PPO policy (both followers learn); the leader runs the scripted navigator-leader in
 # the per-world Python loop (it has no vectorised rule). Compare with the navigator followers on the same
