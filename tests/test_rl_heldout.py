@@ -167,7 +167,8 @@ def test_shipped_model_has_its_provenance(name):
         assert key in meta, key
     assert meta["config"]["name"] == name
     cfg = rl_common.load_config(BASELINES / "configs" / f"{name}.yaml")
-    assert meta["config"]["eval"] == json.loads(json.dumps(cfg["eval"]))  # the config it was trained with
+    # the config it was trained with (keys added to the defaults since then read as their defaults)
+    assert rl_common.load_config(meta["config"])["eval"] == cfg["eval"]
 
 
 def test_evaluate_cli_on_the_shipped_fujimori_model(tmp_path):
