@@ -30,6 +30,7 @@ from formation_env.config import load_scenario
 from formation_env.errors import ConfigError
 from formation_env.wrappers import episode_success, resolve_learning_agents, scripted_policy_names
 
+ROOT = Path(__file__).resolve().parents[1]  # relative config paths (init_model) are read from here
 DEFAULTS: dict[str, Any] = {
     "name": "run",
     "algo": "ppo",
@@ -53,14 +54,17 @@ DEFAULTS: dict[str, Any] = {
     "policy_features": "none",
     "target_reward": {"weight": 0.0, "scale": 0.1},
     "lr_schedule": "constant",
-    "eval": {"every_steps": 0, "seeds": [1000], "test_seeds": [], "overrides": {}, "worlds": [{}]},
+    "frame_stack": 1,
+    "init_model": None,
+    "eval": {"every_steps": 0, "seeds": [1000], "test_seeds": [], "overrides": {}, "worlds": [{}], "select": "mde"},
     "checkpoint_every": 0,
     "wall_budget_s": 0,
     "stop_after_steps": 0,
 }
 VIEWS = ("native", "supersuit", "follower")
 ALGOS = ("ppo", "sac")
-EVAL_KEYS = ("every_steps", "overrides", "seeds", "test_seeds", "worlds")
+EVAL_KEYS = ("every_steps", "overrides", "seeds", "select", "test_seeds", "worlds")
+SELECT = ("mde", "success")
 
 
 # --------------------------------------------------------------------------------------------
@@ -101,6 +105,8 @@ def _check_eval(cfg: Mapping[str, Any]) -> None:
         raise ConfigError(f"config.eval.worlds must be a non-empty list of override mappings, got {worlds!r}")
     if not isinstance(ev["overrides"], Mapping):
         raise ConfigError(f"config.eval.overrides must be a mapping, got {ev['overrides']!r}")
+    if ev["select"] not in SELECT:
+        raise ConfigError(f"config.eval.select must be one of {list(SELECT)}, got {ev['select']!r}")
 
 
 def _check_target_reward(cfg: Mapping[str, Any]) -> None:
@@ -141,7 +147,7 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         raise ConfigError(f"config.algo must be one of {list(ALGOS)}, got {cfg['algo']!r}")
     if cfg["view"] not in VIEWS:
         raise ConfigError(f"config.view must be one of {list(VIEWS)}, got {cfg['view']!r}")
-    for key in ("num_worlds", "total_steps", "torch_threads"):
+    for key in ("num_worlds", "total_steps", "torch_threads", "frame_stack"):
         v = cfg[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ConfigError(f"config.{key} must be an integer >= 1, got {v!r}")
@@ -159,6 +165,9 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         )
     _check_eval(cfg)
     _check_target_reward(cfg)
+    init = cfg["init_model"]
+    if init is not None and (not isinstance(init, str) or not (ROOT / init).is_file() and not Path(init).is_file()):
+        raise ConfigError(f"config.init_model must be null or the path of a saved model file, got {init!r}")
     if cfg["policy_features"] not in ("none", "formation"):
         raise ConfigError(
             f"config.policy_features must be 'none' or 'formation', got {cfg['policy_features']!r}"
@@ -172,6 +181,14 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
     ):
         raise ConfigError("config.view 'follower' trains one agent: set learning_agents to one agent id")
     return cfg
+
+
+def init_model_path(cfg: Mapping[str, Any]) -> Path | None:
+    """``config.init_model`` as a path (relative to the repository root unless it exists as given)."""
+    init = cfg["init_model"]
+    if init is None:
+        return None
+    return Path(init) if Path(init).is_file() else ROOT / init
 
 
 def train_overrides(cfg: Mapping[str, Any], variant: Mapping[str, Any]) -> dict[str, Any]:
@@ -294,6 +311,44 @@ def load_model(path: str | Path, algo: str) -> Any:
     return cls.load(str(path), device="cpu")
 
 
+class FrameStackModel:
+    """A model that acts on the last ``n_stack`` observations of each agent, concatenated oldest first.
+
+    The evaluation twin of SB3's ``VecFrameStack`` (which :func:`train.build_train_env` puts around the
+    training env when ``frame_stack`` > 1): the stack starts as zeros with the first observation in
+    the newest slot, and every call shifts the frames one slot older and writes the new observation.
+    Make one per episode (the stack is the episode's memory); the rows must keep their order.
+    """
+
+    def __init__(self, model: Any, n_stack: int) -> None:
+        self.model, self.n_stack = model, int(n_stack)
+        self.stack: np.ndarray | None = None
+
+    def predict(self, observations: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """(K, D) observations of this step -> the model's actions on the (K, n_stack * D) stack."""
+        obs = np.asarray(observations, dtype=np.float32)
+        d = obs.shape[1]
+        if self.stack is None:
+            self.stack = np.zeros((obs.shape[0], self.n_stack * d), dtype=np.float32)
+        elif self.stack.shape != (obs.shape[0], self.n_stack * d):
+            raise ConfigError(f"FrameStackModel: observations {obs.shape} do not fit the stack {self.stack.shape}")
+        self.stack = np.roll(self.stack, -d, axis=1)
+        self.stack[:, -d:] = obs
+        return self.model.predict(self.stack, deterministic=deterministic)
+
+
+def selection_key(record: Mapping[str, Any], select: str) -> tuple[float, ...]:
+    """The key a checkpoint's validation record is ranked by (smaller is better).
+
+    ``mde``: the validation MDE [mm]; ``success``: the higher validation success rate first, then the
+    lower MDE (for tasks where the early collisions of a poor policy make its MDE look low).
+    """
+    if select not in SELECT:
+        raise ConfigError(f"eval.select must be one of {list(SELECT)}, got {select!r}")
+    mde = float(record["mde_mm"])
+    return (mde,) if select == "mde" else (-float(record["success"]), mde)
+
+
 def run_model_episode(
     model: Any,
     scenario: Any,
@@ -303,13 +358,16 @@ def run_model_episode(
     leader_policy: Any = None,
     policy_params: Mapping[str, Any] | None = None,
     deterministic: bool = True,
+    *,
+    frame_stack: int = 1,
     **overrides: Any,
 ) -> dict[str, Any]:
     """One episode: ``model`` drives the learning agents (shared policy), scripted policies the rest.
 
     ``model`` needs ``predict(obs (K, D), deterministic) -> (actions (K, 2), state)`` (any SB3
     model); with no learning agents (``learning_agents=[]``) it is not called and the episode equals
-    ``formation_env.run_episode`` with the same policies and seed.
+    ``formation_env.run_episode`` with the same policies and seed. ``frame_stack`` > 1: the model
+    acts on the last ``frame_stack`` observations (:class:`FrameStackModel`, fresh for this episode).
 
     Returns the episode summary (``mde`` [m], ``max`` [m], ``collisions``, ...) with per-agent
     ``returns``, ``seed`` and ``scenario``.
@@ -323,7 +381,10 @@ def run_model_episode(
     scripted = [a for a in agents if a not in learners]
     chosen: dict[str, Any] = dict(scripted_policy_names(cfg, agents, scripted, policies, leader_policy))
     if learners:
-        chosen.update(dict.fromkeys(learners, ModelPolicy(model, deterministic=deterministic)))
+        if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
+            raise ConfigError(f"frame_stack must be an integer >= 1, got {frame_stack!r}")
+        actor = FrameStackModel(model, frame_stack) if frame_stack > 1 else model
+        chosen.update(dict.fromkeys(learners, ModelPolicy(actor, deterministic=deterministic)))
     result = run_episode(cfg, chosen, seed=seed, policy_params=policy_params)
     summary = dict(result.metrics)
     summary.pop("policies", None)
