@@ -53,6 +53,7 @@ from formation_env.wrappers import resolve_learning_agents  # noqa: E402
 if str(Path(__file__).resolve().parent) not in sys.path:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rl_common import (  # noqa: E402
+    FORMATION_TOLERANCE,
     check_eval_worlds,
     episode_row,
     eval_scenario,
@@ -80,6 +81,9 @@ TABLE_COLUMNS = (
     "success",
     "success_lo",
     "success_hi",
+    "formation_success",
+    "formation_success_lo",
+    "formation_success_hi",
     "return",
     "time_s",
 )
@@ -89,20 +93,27 @@ def markdown_table(summary: Sequence[Mapping[str, Any]]) -> str:
     """The summary as a Markdown table (MDE = RMS distance error, mean over pairs)."""
     lines = [
         "| method | models × episodes | MDE RMS [mm] | MAX [mm] | collisions / episode | success [95 % CI] "
-        "| episode time [s] | return |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| + formation back [95 % CI] | episode time [s] | return |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
+
+    def rate(r: Mapping[str, Any], key: str) -> str:
+        if not math.isfinite(float(r.get(key, math.nan))):
+            return "-"
+        return f"{100 * r[key]:.0f}% [{100 * r[key + '_lo']:.0f}, {100 * r[key + '_hi']:.0f}]"
+
     for r in summary:
         n = f"{r['models']} × {r['episodes'] // r['models']}" if r.get("models", 0) > 1 else f"{r['episodes']}"
         lines.append(
             f"| {r['method']} | {n} | {r['mde_mm']:.1f} ± {r['mde_mm_ci95']:.1f} | "
-            f"{r['max_mm']:.1f} ± {r['max_mm_ci95']:.1f} | {r['collisions']:.2f} | "
-            f"{100 * r['success']:.0f}% [{100 * r['success_lo']:.0f}, {100 * r['success_hi']:.0f}] | "
-            f"{r['time_s']:.1f} | {r['return']:.4f} |"
+            f"{r['max_mm']:.1f} ± {r['max_mm_ci95']:.1f} | {r['collisions']:.2f} | {rate(r, 'success')} | "
+            f"{rate(r, 'formation_success')} | {r['time_s']:.1f} | {r['return']:.4f} |"
         )
     lines.append("")
     lines.append("± = 95 % Student-t interval of the mean (over training seeds where models > 1, else over "
-                 "episodes); success: Wilson 95 % interval over episodes.")
+                 "episodes); success: no collision and, with a goal, the leader reached it; + formation back: "
+                 f"also every final pairwise distance within {FORMATION_TOLERANCE} m of nominal (the navigator's "
+                 "criterion, issue 10); Wilson 95 % intervals over episodes.")
     return "\n".join(lines) + "\n"
 
 
@@ -117,7 +128,8 @@ def read_episodes(path: str | Path) -> list[dict[str, Any]]:
     """The rows of an ``NAME_episodes.csv`` written by this script, with their types restored."""
     if not Path(path).is_file():
         raise ConfigError(f"--add-episodes: {str(path)!r} does not exist")
-    types = {"seed": int, "collisions": int, "steps": int, "success": lambda v: v == "True"}
+    types = {"seed": int, "collisions": int, "steps": int, "success": lambda v: v == "True",
+             "formation_success": lambda v: v == "True"}
     rows = []
     for r in read_csv(path):
         rows.append({k: types.get(k, float)(v) if k not in ("method", "model") else v for k, v in r.items()})

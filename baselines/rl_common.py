@@ -28,6 +28,7 @@ import yaml
 
 from formation_env.config import load_scenario
 from formation_env.errors import ConfigError
+from formation_env.policies.navigator.evaluation import PAIR_TOLERANCE
 from formation_env.wrappers import episode_success, resolve_learning_agents, scripted_policy_names
 
 ROOT = Path(__file__).resolve().parents[1]  # relative config paths (init_model) are read from here
@@ -65,6 +66,7 @@ VIEWS = ("native", "supersuit", "follower")
 ALGOS = ("ppo", "sac")
 EVAL_KEYS = ("every_steps", "overrides", "seeds", "select", "test_seeds", "worlds")
 SELECT = ("mde", "success")
+FORMATION_TOLERANCE = PAIR_TOLERANCE  # [m] final |distance - nominal| of every pair for ``formation_success``
 
 
 # --------------------------------------------------------------------------------------------
@@ -370,7 +372,8 @@ def run_model_episode(
     acts on the last ``frame_stack`` observations (:class:`FrameStackModel`, fresh for this episode).
 
     Returns the episode summary (``mde`` [m], ``max`` [m], ``collisions``, ...) with per-agent
-    ``returns``, ``seed`` and ``scenario``.
+    ``returns``, ``seed``, ``scenario`` and ``final_pair_error`` (largest |distance - nominal| over the
+    pairs at the last step [m]).
     """
     from formation_env.episode import ModelPolicy, run_episode
     from formation_env.formation import agent_names
@@ -388,6 +391,8 @@ def run_model_episode(
     result = run_episode(cfg, chosen, seed=seed, policy_params=policy_params)
     summary = dict(result.metrics)
     summary.pop("policies", None)
+    pair = result.log.pair_error
+    summary["final_pair_error"] = float(np.max(np.abs(pair[-1]))) if pair.size else 0.0
     return summary
 
 
@@ -395,7 +400,11 @@ def episode_row(
     method: str, summary: Mapping[str, Any], roles: Sequence[str], has_goal: bool, model: str = ""
 ) -> dict[str, Any]:
     """One table row (mm units) from an episode summary; ``roles`` = agents whose returns are averaged;
-    ``model`` names the trained model (one per training seed) that drove the episode ('' if scripted)."""
+    ``model`` names the trained model (one per training seed) that drove the episode ('' if scripted).
+
+    ``success``: no collision and, with a goal, the leader reached it. ``formation_success``: that, and at
+    the end every pairwise distance within ``FORMATION_TOLERANCE`` [m] of nominal -- the navigator's
+    criterion (issue 10, :func:`formation_env.policies.navigator.evaluation.judge`)."""
     rets = [summary["returns"][a] for a in roles]
     return {
         "method": method,
@@ -405,6 +414,9 @@ def episode_row(
         "max_mm": 1000.0 * float(summary["max"]),
         "collisions": int(summary["collisions"]),
         "success": bool(episode_success(summary, has_goal)),
+        "final_pair_mm": 1000.0 * float(summary["final_pair_error"]),
+        "formation_success": bool(episode_success(summary, has_goal)
+                                  and float(summary["final_pair_error"]) <= FORMATION_TOLERANCE),
         "return": float(np.mean(rets)) if rets else float("nan"),
         "steps": int(summary["steps"]),
         "time_s": float(summary["episode_time"]),
@@ -454,6 +466,10 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
         wins = int(col("success").sum())
         lo, hi = wilson95(wins, len(sel))
+        kept = [r for r in sel if "formation_success" in r]  # rows from before the column existed lack it
+        f_wins = int(sum(bool(r["formation_success"]) for r in kept))
+        f_lo, f_hi = wilson95(f_wins, len(kept)) if len(kept) == len(sel) else (math.nan, math.nan)
+        f_rate = f_wins / len(sel) if len(kept) == len(sel) else math.nan
         out.append(
             {
                 "method": method,
@@ -469,6 +485,9 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "success": float(col("success").mean()),
                 "success_lo": lo,
                 "success_hi": hi,
+                "formation_success": f_rate,
+                "formation_success_lo": f_lo,
+                "formation_success_hi": f_hi,
                 "return": float(col("return").mean()),
                 "time_s": float(col("time_s").mean()) if all("time_s" in r for r in sel) else float("nan"),
             }

@@ -224,3 +224,26 @@ def test_lissajous_retrain_improves_its_validation_curve(tmp_path):
     assert summary["timesteps"] >= 1_000_000 and len(mde) >= 2
     assert mde[-1] < 0.8 * mde[0], mde
     assert float(curve[-1]["collisions"]) == 0.0
+
+
+@pytest.mark.parametrize("final, collisions, reached, expected", [
+    (0.05, 0, True, (True, True)),
+    (0.35, 0, True, (True, False)),  # survived, but the formation is not back: no success by the navigator's rule
+    (0.05, 1, True, (False, False)),
+    (0.05, 0, False, (False, False)),
+])
+def test_formation_success_needs_the_formation_back(final, collisions, reached, expected):
+    summary = {"returns": {"follower_0": 1.0}, "seed": 3, "mde": 0.1, "max": 0.4, "collisions": collisions,
+               "goal_reached": reached, "final_pair_error": final, "steps": 10, "episode_time": 1.0}
+    row = rl_common.episode_row("m", summary, ["follower_0"], has_goal=True)
+    assert (row["success"], row["formation_success"]) == expected
+    assert row["final_pair_mm"] == pytest.approx(1000.0 * final)
+    table = rl_common.summarise([row, dict(row, formation_success=not row["formation_success"])])[0]
+    assert table["formation_success"] == pytest.approx(0.5)
+
+
+def test_summary_of_rows_without_the_formation_column_reports_no_rate():
+    rows = [{"method": "m", "model": "", "mde_mm": 1.0, "max_mm": 2.0, "collisions": 0, "success": True,
+             "return": 0.0, "time_s": 1.0}]
+    table = rl_common.summarise(rows)[0]
+    assert np.isnan(table["formation_success"]) and np.isnan(table["formation_success_lo"])
