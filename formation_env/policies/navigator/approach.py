@@ -40,6 +40,23 @@ def clamped_bearing(bearing: float, reference: float, side: float, max_cut: floa
     return bearing
 
 
+def line_bearing(pose: np.ndarray, aim: np.ndarray, theta_p: float, lookahead: float, max_angle: float) -> float:
+    """Course [rad] towards ``aim`` that joins the line through it along ``theta_p`` before arriving [RECON].
+
+    In P's frame (x along ``theta_p``), with ``aim`` a [m] ahead and e [m] to the left of the robot, the
+    course is theta_p + atan2(e, max(a, ``lookahead``)), at most ``max_angle`` [rad] off theta_p: far
+    behind the aim point it is the straight bearing to it; within ``lookahead`` it steers onto the line
+    through it, so the sideways offset is gone by the time the robot is abreast of the point (a unicycle
+    cannot step sideways once it is there), and the course never turns across the formation's track.
+    """
+    u = np.array([math.cos(theta_p), math.sin(theta_p)])
+    rel = np.asarray(aim, dtype=np.float64)[:2] - np.asarray(pose, dtype=np.float64)[:2]
+    a = float(rel @ u)
+    e = float(u[0] * rel[1] - u[1] * rel[0])
+    dev = float(np.clip(math.atan2(e, max(a, lookahead)), -max_angle, max_angle))
+    return float(wrap_angle(theta_p + dev))
+
+
 def approach_command(
     pose: np.ndarray, target: np.ndarray, v_max: float, heading_gain: float, bearing: float | None = None
 ) -> tuple[float, float]:

@@ -348,6 +348,10 @@ class NavigatorConfig:
     leader_ramp_time: float = 0.0
     close_in_line: bool = False
     static_in_line: bool = False
+    # mirrored world and start jitter (navmirror) [RECON]
+    nr_design_frame_line: bool = True
+    nr_approach_angle: float = math.pi / 4.0
+    nr_lookahead: float = 0.3
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5
@@ -433,6 +437,8 @@ class NavigatorConfig:
             "nr_clear_time",
             "nr_cut_angle",
             "nr_abreast_reach",
+            "nr_approach_angle",
+            "nr_lookahead",
             "nr_min_line_time",
             "keep_time",
             "echo_depth",

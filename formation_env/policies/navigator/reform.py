@@ -148,18 +148,25 @@ class FormChangeMixin:
         # beside the Line leader, nr_design_slot False: Eq. 7's lateral distance d_f1, the design's
         if abs(rel[1]) >= abs(rel[0]) and not self.cfg.nr_design_slot:
             rel = np.array([rel[0], math.copysign(max(abs(rel[1]), d_f), rel[1])])  # longitudinal offset
-        c, s = math.cos(pose[2]), math.sin(pose[2])
+        c, s = math.cos(self._design_heading(pose)), math.sin(self._design_heading(pose))
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
+    def _design_heading(self, pose: np.ndarray) -> float:
+        """Heading [rad] of the formation frame in which the design's slot offsets are laid out at t_k3:
+        the Line leader's estimated heading (``nr_design_frame_line``), else the follower's own heading.
+        The follower may still be turned out of its avoidance when N-r starts (in the mirrored world F2
+        was at -57 deg to the formation, which put P 0.4 m beside L instead of in F2's slot) [RECON]."""
+        return float(self.est.theta) if self.cfg.nr_design_frame_line else float(pose[2])
 
     def _design_leader(self, pose: np.ndarray) -> np.ndarray:
         """Where the design puts the original leader: the Line leader's estimate + the slot offset
-        between them (rotated by the follower's heading) [m]."""
+        between them (rotated by :meth:`_design_heading`) [m]."""
         own = self.original[0]
         line = self.state.leader
         if own not in self.slots or line not in self.slots:
             return self.est.position.copy()
         rel = np.asarray(self.slots[own]) - np.asarray(self.slots[line])
-        c, s = math.cos(pose[2]), math.sin(pose[2])
+        c, s = math.cos(self._design_heading(pose)), math.sin(self._design_heading(pose))
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
 
     def _start_reconstruction(self, t: float, pose: np.ndarray, goal: np.ndarray | None) -> None:
@@ -261,13 +268,16 @@ class FormChangeMixin:
                     rec.via_offset = None
                     aim = rec.target
             bearing = None
+            if cfg.nr_approach_angle > 0.0:  # join the line through the aim point along the drift [RECON]
+                bearing = approach.line_bearing(pose, aim, rec.theta_p, cfg.nr_lookahead, cfg.nr_approach_angle)
             u = np.array([math.cos(rec.theta_p), math.sin(rec.theta_p)])
             if rec.via_offset is None and rec.line_leader is not None and cfg.nr_cut_angle > 0.0:
                 # last leg: never cut towards the old Line leader by more than nr_cut_angle [RECON]
                 off = rec.line_leader[:2] - pose[:2]
                 side = 1.0 if float(u[0] * off[1] - u[1] * off[0]) > 0 else -1.0
-                bearing = approach.clamped_bearing(math.atan2(aim[1] - pose[1], aim[0] - pose[0]),
-                                                   rec.theta_p, side, cfg.nr_cut_angle)
+                if bearing is None:
+                    bearing = math.atan2(aim[1] - pose[1], aim[0] - pose[0])
+                bearing = approach.clamped_bearing(bearing, rec.theta_p, side, cfg.nr_cut_angle)
             v, w = approach.approach_command(pose, aim, cfg.v_max, cfg.nr_gain_heading, bearing)
             if rec.via_offset is None:  # arrive at P at its own speed, not at v_max [RECON]
                 drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
