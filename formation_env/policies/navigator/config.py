@@ -352,6 +352,8 @@ class NavigatorConfig:
     nr_design_frame_line: bool = True
     nr_approach_angle: float = math.pi / 4.0
     nr_lookahead: float = 0.3
+    nr_pass_width: float = 0.0
+    nr_via_lateral: float = 0.03
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5
@@ -439,6 +441,8 @@ class NavigatorConfig:
             "nr_abreast_reach",
             "nr_approach_angle",
             "nr_lookahead",
+            "nr_pass_width",
+            "nr_via_lateral",
             "nr_min_line_time",
             "keep_time",
             "echo_depth",

@@ -264,11 +264,13 @@ class FormChangeMixin:
             aim = rec.target
             if rec.via_offset is not None:  # side step first: the straight line to P grazes the Line leader
                 aim = rec.target + rec.via_offset
-                if float(np.hypot(*(aim - pose[:2]))) <= cfg.nr_via_reach:
+                side_off = float(math.cos(rec.theta_p) * (aim[1] - pose[1]) - math.sin(rec.theta_p) * (aim[0] - pose[0]))
+                lateral_done = cfg.nr_approach_angle > 0.0 and abs(side_off) <= cfg.nr_via_lateral
+                if float(np.hypot(*(aim - pose[:2]))) <= cfg.nr_via_reach or lateral_done:
                     rec.via_offset = None
                     aim = rec.target
             bearing = None
-            if cfg.nr_approach_angle > 0.0:  # join the line through the aim point along the drift [RECON]
+            if cfg.nr_approach_angle > 0.0 and rec.via_offset is None:  # last leg: join P's drift line [RECON]
                 bearing = approach.line_bearing(pose, aim, rec.theta_p, cfg.nr_lookahead, cfg.nr_approach_angle)
             u = np.array([math.cos(rec.theta_p), math.sin(rec.theta_p)])
             if rec.via_offset is None and rec.line_leader is not None and cfg.nr_cut_angle > 0.0:
@@ -282,6 +284,17 @@ class FormChangeMixin:
             if rec.via_offset is None:  # arrive at P at its own speed, not at v_max [RECON]
                 drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
                 v = min(v, drift + cfg.nr_arrive_gain * max(0.0, float(np.dot(rec.target - pose[:2], u))))
+            if rec.via_offset is not None and rec.line_leader is not None and cfg.nr_pass_width > 0.0:
+                # while not yet beside the old Line leader, stay a Line distance behind it along the drift:
+                # a sideways step from right behind it swings the front corner into its rear [RECON]
+                rel = rec.line_leader[:2] - pose[:2]
+                lat = abs(float(u[0] * rel[1] - u[1] * rel[0]))
+                if lat < cfg.nr_pass_width:
+                    c_u = math.cos(float(wrap_angle(pose[2] - rec.theta_p)))
+                    ahead = float(rel @ u) - cfg.line_distance
+                    v_along = max(0.0, v_drift + cfg.nr_arrive_gain * ahead)
+                    if c_u > 0.1:
+                        v = min(v, v_along / c_u)
             if rec.line_leader is not None:  # do not close on the Line leader while passing it [RECON]
                 rel = rec.line_leader[:2] - pose[:2]
                 c = math.cos(float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2])))
