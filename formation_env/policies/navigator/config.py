@@ -354,6 +354,7 @@ class NavigatorConfig:
     nr_lookahead: float = 0.3
     nr_pass_width: float = 0.0
     nr_via_lateral: float = 0.03
+    calibrate_design: bool = True
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5

@@ -119,6 +119,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self.groups = avoidance.sonar_groups(self.angles)
         self.caps = avoidance.detection_thresholds(self.angles, cfg)
         self._start_min = np.asarray(packet.sonar_ranges, dtype=np.float64).copy()
+        self._design_calibrated = False
         self._calibrate_until = float(packet.time) + cfg.calibration_time
         self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
                                                           cfg.detect_floor)
@@ -173,6 +174,27 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._static = np.zeros(self.angles.size, dtype=bool)
 
     # ---------------------------------------------------------------- helpers
+    def _design_readings(self) -> np.ndarray:
+        """(S,) raw reading [m] each sonar would give of the neighbours standing in their design slots
+        (``cfg.slots()``, the episode's agents only), the follower in its own slot facing the formation's
+        heading; inf where no neighbour is in a cone [RECON].
+
+        With jittered starts the robots do not start in formation: a neighbour that starts farther than
+        designed comes closer as the formation settles, and the start readings alone would take it for an
+        obstacle (threshold) or a robot closing in (guard)."""
+        out = np.full(self.angles.size, np.inf)
+        if self.agent not in self.slots:
+            return out
+        mine = np.asarray(self.slots[self.agent], dtype=np.float64)
+        for other, xy in self.slots.items():
+            if other == self.agent or (self.team is not None and other not in self.team):
+                continue
+            rel = np.asarray(xy, dtype=np.float64) - mine
+            raw = sonar.predicted_readings(float(np.hypot(*rel)), math.atan2(rel[1], rel[0]), self.angles,
+                                           self.positions, self.half_cone, self.cfg.echo_depth)
+            out = np.minimum(out, raw)
+        return out
+
     def _leader_geometry(self, pose: np.ndarray) -> tuple[float, float]:
         rel = self.est.position - pose[:2]
         d = float(np.hypot(rel[0], rel[1]))
@@ -227,6 +249,9 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         tm = st.timers
         if t <= self._calibrate_until:  # [S0] IV: what is seen in the first seconds is the formation
             self._start_min = np.minimum(self._start_min, np.where(fired, ranges, np.inf))
+            if cfg.calibrate_design and not self._design_calibrated:  # the formation as designed, too [RECON]
+                self._start_min = np.minimum(self._start_min, self._design_readings())
+                self._design_calibrated = True
             self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
                                                               cfg.detect_floor)
         self._ranges = ranges
