@@ -386,3 +386,29 @@ def test_clamped_bearing_limits_the_cut_towards_one_side_only() -> None:
     # the bearing override of approach_command: straight ahead although the target is to the left
     v, w = approach.approach_command(np.array([0.0, 0.0, 0.0]), np.array([1.0, 1.0]), 0.2, 1.5, bearing=0.0)
     assert (v, w) == pytest.approx((0.2, 0.0))
+
+
+def test_line_bearing_joins_the_drift_line_before_the_point() -> None:
+    theta_p, look, cap = 0.2, 0.3, math.radians(45.0)
+    c, s = math.cos(theta_p), math.sin(theta_p)
+    aim = np.array([1.0, 0.5])
+
+    def at(a: float, e: float) -> np.ndarray:  # the robot a [m] behind and e [m] right of the aim point
+        return np.array([aim[0] - a * c + e * s, aim[1] - a * s - e * c, theta_p])
+
+    # far behind on the line: along the drift; far behind and to the side: the straight bearing
+    assert approach.line_bearing(at(2.0, 0.0), aim, theta_p, look, cap) == pytest.approx(theta_p)
+    assert approach.line_bearing(at(2.0, 0.2), aim, theta_p, look, cap) == pytest.approx(theta_p + math.atan2(0.2, 2.0))
+    # abreast (a = 0) and 0.1 m right: it steers onto the line over the look-ahead, not at 90 deg
+    assert approach.line_bearing(at(0.0, 0.1), aim, theta_p, look, cap) == pytest.approx(theta_p + math.atan2(0.1, look))
+    # a large offset is capped; mirrored offsets give mirrored courses
+    assert approach.line_bearing(at(0.0, 1.0), aim, theta_p, look, cap) == pytest.approx(theta_p + cap)
+    assert approach.line_bearing(at(0.0, -1.0), aim, theta_p, look, cap) == pytest.approx(theta_p - cap)
+
+
+@pytest.mark.parametrize("name", ["nr_approach_angle", "nr_lookahead", "nr_via_lateral", "nr_pass_width"])
+def test_navmirror_parameters_refuse_bad_values(name: str) -> None:
+    with pytest.raises(ConfigError, match=name):
+        NavigatorConfig(**{name: -0.1})
+    with pytest.raises(ConfigError, match=name):
+        NavigatorConfig(**{name: float("nan")})

@@ -355,6 +355,8 @@ class NavigatorConfig:
     nr_pass_width: float = 0.0
     nr_via_lateral: float = 0.03
     calibrate_design: bool = True
+    start_heading_goal: bool = True
+    start_heading_max: float = math.radians(20.0)
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5
@@ -444,6 +446,7 @@ class NavigatorConfig:
             "nr_lookahead",
             "nr_pass_width",
             "nr_via_lateral",
+            "start_heading_max",
             "nr_min_line_time",
             "keep_time",
             "echo_depth",

@@ -143,8 +143,10 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                                   max_turn_rate=cfg.estimate_turn_rate, v_cap=cfg.v0)
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         # [S0 IV]: the robots start in formation; what they detect first is taken to be the leader.
+        theta0 = self._start_heading(pose, packet.goal)
         self.est.reset(
-            fix_from_measurement(pose, self.state.d_ref, self.state.gamma_ref), float(pose[2]), cfg.v0
+            fix_from_measurement(np.array([pose[0], pose[1], theta0]), self.state.d_ref, self.state.gamma_ref),
+            theta0, cfg.v0
         )
         self.state.n_l, self.state.n_u = sonar.assign_sonars(
             self.angles, self.state.gamma_ref, cfg.assign_half_width
@@ -174,6 +176,23 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._static = np.zeros(self.angles.size, dtype=bool)
 
     # ---------------------------------------------------------------- helpers
+    def _start_heading(self, pose: np.ndarray, goal: Any) -> float:
+        """The formation's heading [rad] at the start: the leader's bearing to its goal (the leader heads for
+        it), from where the references put the leader; the own heading without a goal or with
+        ``start_heading_goal`` off. [S0] IV puts the robots in formation, own heading = formation heading;
+        with jittered starts the own heading is up to the jitter off, and a leader estimate rotated by it
+        sits 0.05 m beside the leader per 5 deg at 0.6 m [RECON]."""
+        theta = float(pose[2])
+        if not self.cfg.start_heading_goal or goal is None or not np.all(np.isfinite(goal)):
+            return theta
+        for _ in range(3):  # the leader's place depends on the heading it is laid out in
+            lead = fix_from_measurement(np.array([pose[0], pose[1], theta]), self.state.d_ref, self.state.gamma_ref)
+            to_goal = np.asarray(goal, dtype=np.float64)[:2] - lead
+            if float(np.hypot(*to_goal)) < 1e-6:
+                return float(pose[2])
+            theta = math.atan2(float(to_goal[1]), float(to_goal[0]))
+        return theta if abs(float(wrap_angle(theta - pose[2]))) <= self.cfg.start_heading_max else float(pose[2])
+
     def _design_readings(self) -> np.ndarray:
         """(S,) raw reading [m] each sonar would give of the neighbours standing in their design slots
         (``cfg.slots()``, the episode's agents only), the follower in its own slot facing the formation's
