@@ -367,7 +367,7 @@ class NavigatorConfig:
     guard_margin: float = 0.04
     guard_band: float = 0.05
     guard_watch: float = 0.6
-    calibration_time: float = 1.0
+    calibration_time: float = 4.0
     calibration_margin: float = 0.08
     detect_floor: float = 0.05
     detect_side: float = 0.12
