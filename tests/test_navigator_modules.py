@@ -398,9 +398,11 @@ def test_line_bearing_joins_the_drift_line_before_the_point() -> None:
 
     # far behind on the line: along the drift; far behind and to the side: the straight bearing
     assert approach.line_bearing(at(2.0, 0.0), aim, theta_p, look, cap) == pytest.approx(theta_p)
-    assert approach.line_bearing(at(2.0, 0.2), aim, theta_p, look, cap) == pytest.approx(theta_p + math.atan2(0.2, 2.0))
+    bearing = approach.line_bearing(at(2.0, 0.2), aim, theta_p, look, cap)
+    assert bearing == pytest.approx(theta_p + math.atan2(0.2, 2.0))
     # abreast (a = 0) and 0.1 m right: it steers onto the line over the look-ahead, not at 90 deg
-    assert approach.line_bearing(at(0.0, 0.1), aim, theta_p, look, cap) == pytest.approx(theta_p + math.atan2(0.1, look))
+    bearing = approach.line_bearing(at(0.0, 0.1), aim, theta_p, look, cap)
+    assert bearing == pytest.approx(theta_p + math.atan2(0.1, look))
     # a large offset is capped; mirrored offsets give mirrored courses
     assert approach.line_bearing(at(0.0, 1.0), aim, theta_p, look, cap) == pytest.approx(theta_p + cap)
     assert approach.line_bearing(at(0.0, -1.0), aim, theta_p, look, cap) == pytest.approx(theta_p - cap)

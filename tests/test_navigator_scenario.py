@@ -110,6 +110,20 @@ def test_mirrored_world_success_floor(mirrored: dict[int, Any]) -> None:
     assert sum(o.success for o in outcomes) >= 2, [o.cause for o in outcomes]
 
 
+JITTER = {"position": 0.05, "heading_deg": 5.0}
+
+
+def test_jittered_starts_succeed() -> None:
+    """Starts jittered by 0.05 m / 5 deg (as the PPO configs train and evaluate): the start calibration over
+    ``calibration_time`` and the leader estimate laid out in the formation heading keep the navigator working
+    (measured over seeds 0-49 in docs/policies_navigator.md; was 5/10 with a 1 s calibration)."""
+    outcomes = [judge(formation_env.run_episode(SCENARIO, "navigator", leader_policy="navigator-leader", seed=s,
+                                                start_jitter=JITTER)) for s in range(4)]
+    assert sum(o.success for o in outcomes) >= 3, [o.cause for o in outcomes]
+    # no Form Change in the first seconds: the formation's own robots are no obstacle while it settles
+    assert all(o.events.get("Form Change", math.inf) > 10.0 for o in outcomes), [o.events for o in outcomes]
+
+
 def test_one_follower_succeeds_and_lines_up_behind_its_leader() -> None:
     """A lone follower lines up behind L (measured 20/20 over seeds 0-19)."""
     for seed in range(3):

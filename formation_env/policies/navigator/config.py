@@ -151,6 +151,36 @@ class NavigatorConfig:
         chain_form_change: a second-rank follower (F3 / F4 of the wedge) may Form Change too, to Line
             behind its own leader. Off: see the docs (more F1-F3 contacts).
 
+    Mirrored world and start jitter (issue 10, branch navmirror; docs section "Mirrored world and start
+    jitter") [RECON]:
+        nr_design_frame_line: True (default): the design's slot offsets that place P and L at t_k3 are laid out
+            in the Line leader's estimated heading (the formation's), not in the follower's own heading: in the
+            mirrored world F2 is still turned out of its avoidance (up to -57 deg) when N-r starts, which put P
+            0.4 m beside L instead of in F2's slot.
+        nr_approach_angle, nr_lookahead: > 0: on the last leg to P the course joins the line through P along
+            the drift direction (``approach.line_bearing``): theta_p + atan2(e, max(a, nr_lookahead)), at most
+            nr_approach_angle off theta_p, so that the sideways offset e [m] is gone before the follower is
+            abreast of P (a unicycle cannot step sideways there; the pure pursuit of P left F2 0.1-0.15 m
+            beside its slot, 3.5 cm behind L's rear corner). Rule: 45 deg = the angle of Eq. 7's own approach
+            (P at theta_f1 - pi/4); 0.3 m = half the Line distance (sideways time constant 1.5-3 s at 0.1-0.2
+            m/s, well inside N-r's ~10 s). 0 = the straight bearing to P (the earlier default).
+        nr_via_lateral: with nr_approach_angle > 0, Q also counts as reached once the follower is within this
+            [m] of Q's drift line (the side step is done; the rest is the along-track distance to P). Rule:
+            half the 5.5 cm design gap between F1 and F2.
+        nr_pass_width: > 0 (off by default): on the via leg, while the follower is less than this [m] beside
+            the old Line leader, its speed along the drift is capped at the drift speed + nr_arrive_gain x
+            (its distance behind the Line leader - line_distance). Measured worse (it holds the follower
+            behind a Line leader that stops at the goal); kept for the record.
+        calibrate_design: True (default): the start calibration of the thresholds and the guard also takes
+            the readings the design formation would give (``FollowerNavigator._design_readings``; neighbours in
+            their design slots, a disc of ``echo_depth``): a neighbour that starts farther than designed
+            comes closer as the formation settles and must not count as an obstacle.
+        start_heading_goal, start_heading_max: True (default): the initial leader estimate is laid out in the
+            formation's heading, the leader's bearing to its goal from where the references put it (the
+            leader heads for its goal), instead of the follower's own heading, when the two differ by at most
+            start_heading_max [rad] (20 deg: twice the largest jitter measured). With jittered starts the own
+            heading is up to the jitter off the formation's.
+
     Keep Command (N-s) [RECON duration]:
         keep_time: how long the last A-mode command is held after leaving A-mode [s].
 
@@ -200,8 +230,11 @@ class NavigatorConfig:
         detect_front: cap of every threshold, scaled by |cos phi| (same forward warning distance for
             every sonar); detect_side: the floor of that cap for the side sonars.
         calibration_time, calibration_margin, detect_floor: each follower lowers a sonar's threshold
-            to (its shortest reading during the first ``calibration_time`` [s]) - ``calibration_margin``
-            [m], not below ``detect_floor`` [m]. [S0] IV: the robots start in formation and "an object
+            to (its shortest reading during the first ``calibration_time`` [s]; 4 s: a start off the design
+            formation settles within ~3 time constants of the SMI, 1 / k_d = 1.25 s; [S0] IV says "a few
+            initial seconds"; 1 s left jittered starts with a Form Change in the first seconds)
+            - ``calibration_margin`` [m], not below ``detect_floor`` [m]. [S0] IV: the robots start in
+            formation and "an object
             detected by F1 and F2 during a few initial seconds was L"; so whatever is seen then is the
             formation (L's corners enter the diagonal cones as L pulls away), and the
             formation's own robots never count as obstacles. The one rule replaces the one-seed

@@ -264,7 +264,8 @@ class FormChangeMixin:
             aim = rec.target
             if rec.via_offset is not None:  # side step first: the straight line to P grazes the Line leader
                 aim = rec.target + rec.via_offset
-                side_off = float(math.cos(rec.theta_p) * (aim[1] - pose[1]) - math.sin(rec.theta_p) * (aim[0] - pose[0]))
+                c_p, s_p = math.cos(rec.theta_p), math.sin(rec.theta_p)
+                side_off = float(c_p * (aim[1] - pose[1]) - s_p * (aim[0] - pose[0]))  # Q's sideways offset [m]
                 lateral_done = cfg.nr_approach_angle > 0.0 and abs(side_off) <= cfg.nr_via_lateral
                 if float(np.hypot(*(aim - pose[:2]))) <= cfg.nr_via_reach or lateral_done:
                     rec.via_offset = None
