@@ -387,9 +387,12 @@ class NavigatorConfig:
     nr_lookahead: float = 0.3
     nr_pass_width: float = 0.0
     nr_via_lateral: float = 0.03
+    nr_via_anticipate: bool = False
     calibrate_design: bool = True
     start_heading_goal: bool = True
     start_heading_max: float = math.radians(20.0)
+    start_omega_max: float = 0.05
+    design_radius: float = 0.32
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5
@@ -480,6 +483,8 @@ class NavigatorConfig:
             "nr_pass_width",
             "nr_via_lateral",
             "start_heading_max",
+            "start_omega_max",
+            "design_radius",
             "nr_min_line_time",
             "keep_time",
             "echo_depth",

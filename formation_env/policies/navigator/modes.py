@@ -195,8 +195,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
     def _design_readings(self) -> np.ndarray:
         """(S,) raw reading [m] each sonar would give of the neighbours standing in their design slots
-        (``cfg.slots()``, the episode's agents only), the follower in its own slot facing the formation's
-        heading; inf where no neighbour is in a cone [RECON].
+        (``cfg.slots()``, the episode's agents only; each a disc of ``design_radius``), the follower in its own
+        slot facing the formation's heading; inf where no neighbour is in a cone [RECON].
 
         With jittered starts the robots do not start in formation: a neighbour that starts farther than
         designed comes closer as the formation settles, and the start readings alone would take it for an
@@ -210,7 +210,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                 continue
             rel = np.asarray(xy, dtype=np.float64) - mine
             raw = sonar.predicted_readings(float(np.hypot(*rel)), math.atan2(rel[1], rel[0]), self.angles,
-                                           self.positions, self.half_cone, self.cfg.echo_depth)
+                                           self.positions, self.half_cone, self.cfg.design_radius)
             out = np.minimum(out, raw)
         return out
 
@@ -480,7 +480,10 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             self._stalled_since = t if self._stalled_since is None else self._stalled_since
         else:
             self._stalled_since = None
-        omega = float(np.clip(omega, -cfg.omega_follow_max, cfg.omega_follow_max))
+        omega_cap = cfg.omega_follow_max
+        if cfg.start_omega_max > 0.0 and t <= self._calibrate_until:  # the formation settles from its start [RECON]
+            omega_cap = min(omega_cap, cfg.start_omega_max)
+        omega = float(np.clip(omega, -omega_cap, omega_cap))
         st.flag = flag
         return v, omega
 

@@ -266,7 +266,11 @@ class FormChangeMixin:
                 aim = rec.target + rec.via_offset
                 c_p, s_p = math.cos(rec.theta_p), math.sin(rec.theta_p)
                 side_off = float(c_p * (aim[1] - pose[1]) - s_p * (aim[0] - pose[0]))  # Q's sideways offset [m]
-                lateral_done = cfg.nr_approach_angle > 0.0 and abs(side_off) <= cfg.nr_via_lateral
+                reach = cfg.nr_via_lateral
+                if cfg.nr_via_anticipate:  # the sideways distance covered while turning back to the drift [RECON]
+                    dev = abs(float(wrap_angle(pose[2] - rec.theta_p)))
+                    reach = max(reach, st.command[0] / cfg.omega_avoid * (1.0 - math.cos(min(dev, math.pi / 2))))
+                lateral_done = cfg.nr_approach_angle > 0.0 and abs(side_off) <= reach
                 if float(np.hypot(*(aim - pose[:2]))) <= cfg.nr_via_reach or lateral_done:
                     rec.via_offset = None
                     aim = rec.target
