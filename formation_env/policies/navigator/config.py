@@ -175,6 +175,19 @@ class NavigatorConfig:
             the readings the design formation would give (``FollowerNavigator._design_readings``; neighbours in
             their design slots, a disc of ``echo_depth``): a neighbour that starts farther than designed
             comes closer as the formation settles and must not count as an obstacle.
+        nr_via_anticipate: True (off by default): the side step to Q also ends once the sideways offset left is
+            what the follower covers while turning back to the drift at ``omega_avoid``. Measured worse on the
+            packaged world (3/10 on seeds 0-9): F1 then lands on P's line, 0.455 m beside its *estimate* of F2,
+            and the estimate's few cm of error close the 5.5 cm design gap; kept for the record.
+        design_radius: radius [m] of the disc a neighbour is modelled as in ``calibrate_design``: the bounding
+            disc of a Pioneer body seen from its pose point (rear face 0.26 m behind it with the Pioneer-2's
+            4 cm box offset, half width 0.19-0.2 m: hypot = 0.32 m). With ``echo_depth`` (0.26 m) the disc
+            missed L's rear corner in F1's -15 deg cone, which then read 0.2 m against a threshold of 0.2 m
+            after the formation settled: Form Change at 5-14 s in 3 of 50 jittered starts.
+        start_omega_max: > 0: while the start settles (``calibration_time``) N-f turns at most this fast
+            [rad/s]. Rule: ``leader_omega`` (0.05 rad/s), the formation's own turn rate: a jittered start may
+            leave 1-2 cm between F1 and F2 (design gap 5.5 cm), and a Pioneer turning at 0.12 rad/s swings its
+            corners 2 cm in 0.8 s.
         start_heading_goal, start_heading_max: True (default): the initial leader estimate is laid out in the
             formation's heading, the leader's bearing to its goal from where the references put it (the
             leader heads for its goal), instead of the follower's own heading, when the two differ by at most
