@@ -102,12 +102,12 @@ def test_mirrored_world_form_change_role_is_decided_at_run_time(mirrored: dict[i
 
 
 def test_mirrored_world_success_floor(mirrored: dict[int, Any]) -> None:
-    """Honest floor, below the issue's target: measured 10/20 over seeds 0-19, was
-    0/20 (2/6 on seeds 0-5); the rest end in L-F2 / F1-F2 contacts around F2's reconstruction
-    (docs/policies_navigator.md)."""
+    """Honest floor, below the issue's target: measured 33/50 over seeds 0-49 (4/6 on seeds 0-5), was 23/50
+    (2/6); the rest end in L-F2 contacts after F2's reconstruction (docs/policies_navigator.md, "Mirrored
+    world and start jitter")."""
     outcomes = [judge(r) for r in mirrored.values()]
     assert not any("obstacle" in o.cause for o in outcomes), [o.cause for o in outcomes]
-    assert sum(o.success for o in outcomes) >= 2, [o.cause for o in outcomes]
+    assert sum(o.success for o in outcomes) >= 3, [o.cause for o in outcomes]
 
 
 JITTER = {"position": 0.05, "heading_deg": 5.0}
