@@ -55,7 +55,8 @@ def test_registered_names() -> None:
 
 
 def test_keep_command_holds_the_last_a_command_for_keep_time() -> None:
-    cfg = NavigatorConfig(keep_time=1.5)
+    # the synthetic packets show no neighbours; a 1 s start calibration keeps the step times of this test
+    cfg = NavigatorConfig(keep_time=1.5, calibrate_design=False, calibration_time=1.0)
     pol = NavigatorPolicy(cfg)
     pol.reset(make_packet(agent="follower_1", gamma_ref_deg=-30.0), RNG)
     t = 0.0
@@ -293,7 +294,7 @@ def test_start_calibration_takes_what_is_seen_in_the_first_second_for_the_format
     assert pol.status()["mode_flag"] == FLAG_NF and pol.formation_request() is None
     r2 = r.copy()
     r2[5] = 0.15 - pol.config.calibration_margin - 0.01  # later and clearly closer than at the start
-    pol.act(make_packet(time=1.5, ranges=r2))
+    pol.act(make_packet(time=pol.config.calibration_time + 0.5, ranges=r2))
     assert pol.status()["mode_flag"] != FLAG_NF and pol.formation_request() is not None
 
 
