@@ -102,12 +102,26 @@ def test_mirrored_world_form_change_role_is_decided_at_run_time(mirrored: dict[i
 
 
 def test_mirrored_world_success_floor(mirrored: dict[int, Any]) -> None:
-    """Honest floor, below the issue's target: measured 10/20 over seeds 0-19, was
-    0/20 (2/6 on seeds 0-5); the rest end in L-F2 / F1-F2 contacts around F2's reconstruction
-    (docs/policies_navigator.md)."""
+    """Honest floor, below the issue's target: measured 33/50 over seeds 0-49 (4/6 on seeds 0-5), was 23/50
+    (2/6); the rest end in L-F2 contacts after F2's reconstruction (docs/policies_navigator.md, "Mirrored
+    world and start jitter")."""
     outcomes = [judge(r) for r in mirrored.values()]
     assert not any("obstacle" in o.cause for o in outcomes), [o.cause for o in outcomes]
-    assert sum(o.success for o in outcomes) >= 2, [o.cause for o in outcomes]
+    assert sum(o.success for o in outcomes) >= 3, [o.cause for o in outcomes]
+
+
+JITTER = {"position": 0.05, "heading_deg": 5.0}
+
+
+def test_jittered_starts_succeed() -> None:
+    """Starts jittered by 0.05 m / 5 deg (as the PPO configs train and evaluate): the start calibration over
+    ``calibration_time`` and the leader estimate laid out in the formation heading keep the navigator working
+    (measured over seeds 0-49 in docs/policies_navigator.md; was 5/10 with a 1 s calibration)."""
+    outcomes = [judge(formation_env.run_episode(SCENARIO, "navigator", leader_policy="navigator-leader", seed=s,
+                                                start_jitter=JITTER)) for s in range(4)]
+    assert sum(o.success for o in outcomes) >= 3, [o.cause for o in outcomes]
+    # no Form Change in the first seconds: the formation's own robots are no obstacle while it settles
+    assert all(o.events.get("Form Change", math.inf) > 10.0 for o in outcomes), [o.events for o in outcomes]
 
 
 def test_one_follower_succeeds_and_lines_up_behind_its_leader() -> None:

@@ -151,6 +151,49 @@ class NavigatorConfig:
         chain_form_change: a second-rank follower (F3 / F4 of the wedge) may Form Change too, to Line
             behind its own leader. Off: see the docs (more F1-F3 contacts).
 
+    Mirrored world and start jitter (issue 10, branch navmirror; docs section "Mirrored world and start
+    jitter") [RECON]:
+        nr_design_frame_line: True (default): the design's slot offsets that place P and L at t_k3 are laid out
+            in the Line leader's estimated heading (the formation's), not in the follower's own heading: in the
+            mirrored world F2 is still turned out of its avoidance (up to -57 deg) when N-r starts, which put P
+            0.4 m beside L instead of in F2's slot.
+        nr_approach_angle, nr_lookahead: > 0: on the last leg to P the course joins the line through P along
+            the drift direction (``approach.line_bearing``): theta_p + atan2(e, max(a, nr_lookahead)), at most
+            nr_approach_angle off theta_p, so that the sideways offset e [m] is gone before the follower is
+            abreast of P (a unicycle cannot step sideways there; the pure pursuit of P left F2 0.1-0.15 m
+            beside its slot, 3.5 cm behind L's rear corner). Rule: 45 deg = the angle of Eq. 7's own approach
+            (P at theta_f1 - pi/4); 0.3 m = half the Line distance (sideways time constant 1.5-3 s at 0.1-0.2
+            m/s, well inside N-r's ~10 s). 0 = the straight bearing to P (the earlier default).
+        nr_via_lateral: with nr_approach_angle > 0, Q also counts as reached once the follower is within this
+            [m] of Q's drift line (the side step is done; the rest is the along-track distance to P). Rule:
+            half the 5.5 cm design gap between F1 and F2.
+        nr_pass_width: > 0 (off by default): on the via leg, while the follower is less than this [m] beside
+            the old Line leader, its speed along the drift is capped at the drift speed + nr_arrive_gain x
+            (its distance behind the Line leader - line_distance). Measured worse (it holds the follower
+            behind a Line leader that stops at the goal); kept for the record.
+        calibrate_design: True (default): the start calibration of the thresholds and the guard also takes
+            the readings the design formation would give (``FollowerNavigator._design_readings``; neighbours in
+            their design slots, a disc of ``echo_depth``): a neighbour that starts farther than designed
+            comes closer as the formation settles and must not count as an obstacle.
+        nr_via_anticipate: True (off by default): the side step to Q also ends once the sideways offset left is
+            what the follower covers while turning back to the drift at ``omega_avoid``. Measured worse on the
+            packaged world (3/10 on seeds 0-9): F1 then lands on P's line, 0.455 m beside its *estimate* of F2,
+            and the estimate's few cm of error close the 5.5 cm design gap; kept for the record.
+        design_radius: radius [m] of the disc a neighbour is modelled as in ``calibrate_design``: the bounding
+            disc of a Pioneer body seen from its pose point (rear face 0.26 m behind it with the Pioneer-2's
+            4 cm box offset, half width 0.19-0.2 m: hypot = 0.32 m). With ``echo_depth`` (0.26 m) the disc
+            missed L's rear corner in F1's -15 deg cone, which then read 0.2 m against a threshold of 0.2 m
+            after the formation settled: Form Change at 5-14 s in 3 of 50 jittered starts.
+        start_omega_max: > 0: while the start settles (``calibration_time``) N-f turns at most this fast
+            [rad/s]. Rule: ``leader_omega`` (0.05 rad/s), the formation's own turn rate: a jittered start may
+            leave 1-2 cm between F1 and F2 (design gap 5.5 cm), and a Pioneer turning at 0.12 rad/s swings its
+            corners 2 cm in 0.8 s.
+        start_heading_goal, start_heading_max: True (default): the initial leader estimate is laid out in the
+            formation's heading, the leader's bearing to its goal from where the references put it (the
+            leader heads for its goal), instead of the follower's own heading, when the two differ by at most
+            start_heading_max [rad] (20 deg: twice the largest jitter measured). With jittered starts the own
+            heading is up to the jitter off the formation's.
+
     Keep Command (N-s) [RECON duration]:
         keep_time: how long the last A-mode command is held after leaving A-mode [s].
 
@@ -200,8 +243,11 @@ class NavigatorConfig:
         detect_front: cap of every threshold, scaled by |cos phi| (same forward warning distance for
             every sonar); detect_side: the floor of that cap for the side sonars.
         calibration_time, calibration_margin, detect_floor: each follower lowers a sonar's threshold
-            to (its shortest reading during the first ``calibration_time`` [s]) - ``calibration_margin``
-            [m], not below ``detect_floor`` [m]. [S0] IV: the robots start in formation and "an object
+            to (its shortest reading during the first ``calibration_time`` [s]; 4 s: a start off the design
+            formation settles within ~3 time constants of the SMI, 1 / k_d = 1.25 s; [S0] IV says "a few
+            initial seconds"; 1 s left jittered starts with a Form Change in the first seconds)
+            - ``calibration_margin`` [m], not below ``detect_floor`` [m]. [S0] IV: the robots start in
+            formation and "an object
             detected by F1 and F2 during a few initial seconds was L"; so whatever is seen then is the
             formation (L's corners enter the diagonal cones as L pulls away), and the
             formation's own robots never count as obstacles. The one rule replaces the one-seed
@@ -348,6 +394,18 @@ class NavigatorConfig:
     leader_ramp_time: float = 0.0
     close_in_line: bool = False
     static_in_line: bool = False
+    # mirrored world and start jitter (navmirror) [RECON]
+    nr_design_frame_line: bool = True
+    nr_approach_angle: float = math.pi / 4.0
+    nr_lookahead: float = 0.3
+    nr_pass_width: float = 0.0
+    nr_via_lateral: float = 0.03
+    nr_via_anticipate: bool = False
+    calibrate_design: bool = True
+    start_heading_goal: bool = True
+    start_heading_max: float = math.radians(20.0)
+    start_omega_max: float = 0.05
+    design_radius: float = 0.32
     # SMI
     k_d: float = 0.8
     k_gamma: float = 1.5
@@ -358,7 +416,7 @@ class NavigatorConfig:
     guard_margin: float = 0.04
     guard_band: float = 0.05
     guard_watch: float = 0.6
-    calibration_time: float = 1.0
+    calibration_time: float = 4.0
     calibration_margin: float = 0.08
     detect_floor: float = 0.05
     detect_side: float = 0.12
@@ -433,6 +491,13 @@ class NavigatorConfig:
             "nr_clear_time",
             "nr_cut_angle",
             "nr_abreast_reach",
+            "nr_approach_angle",
+            "nr_lookahead",
+            "nr_pass_width",
+            "nr_via_lateral",
+            "start_heading_max",
+            "start_omega_max",
+            "design_radius",
             "nr_min_line_time",
             "keep_time",
             "echo_depth",

@@ -119,6 +119,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self.groups = avoidance.sonar_groups(self.angles)
         self.caps = avoidance.detection_thresholds(self.angles, cfg)
         self._start_min = np.asarray(packet.sonar_ranges, dtype=np.float64).copy()
+        self._design_calibrated = False
         self._calibrate_until = float(packet.time) + cfg.calibration_time
         self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
                                                           cfg.detect_floor)
@@ -142,8 +143,10 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                                   max_turn_rate=cfg.estimate_turn_rate, v_cap=cfg.v0)
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
         # [S0 IV]: the robots start in formation; what they detect first is taken to be the leader.
+        theta0 = self._start_heading(pose, packet.goal)
         self.est.reset(
-            fix_from_measurement(pose, self.state.d_ref, self.state.gamma_ref), float(pose[2]), cfg.v0
+            fix_from_measurement(np.array([pose[0], pose[1], theta0]), self.state.d_ref, self.state.gamma_ref),
+            theta0, cfg.v0
         )
         self.state.n_l, self.state.n_u = sonar.assign_sonars(
             self.angles, self.state.gamma_ref, cfg.assign_half_width
@@ -173,6 +176,44 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._static = np.zeros(self.angles.size, dtype=bool)
 
     # ---------------------------------------------------------------- helpers
+    def _start_heading(self, pose: np.ndarray, goal: Any) -> float:
+        """The formation's heading [rad] at the start: the leader's bearing to its goal (the leader heads for
+        it), from where the references put the leader; the own heading without a goal or with
+        ``start_heading_goal`` off. [S0] IV puts the robots in formation, own heading = formation heading;
+        with jittered starts the own heading is up to the jitter off, and a leader estimate rotated by it
+        sits 0.05 m beside the leader per 5 deg at 0.6 m [RECON]."""
+        theta = float(pose[2])
+        if not self.cfg.start_heading_goal or goal is None or not np.all(np.isfinite(goal)):
+            return theta
+        for _ in range(3):  # the leader's place depends on the heading it is laid out in
+            lead = fix_from_measurement(np.array([pose[0], pose[1], theta]), self.state.d_ref, self.state.gamma_ref)
+            to_goal = np.asarray(goal, dtype=np.float64)[:2] - lead
+            if float(np.hypot(*to_goal)) < 1e-6:
+                return float(pose[2])
+            theta = math.atan2(float(to_goal[1]), float(to_goal[0]))
+        return theta if abs(float(wrap_angle(theta - pose[2]))) <= self.cfg.start_heading_max else float(pose[2])
+
+    def _design_readings(self) -> np.ndarray:
+        """(S,) raw reading [m] each sonar would give of the neighbours standing in their design slots
+        (``cfg.slots()``, the episode's agents only; each a disc of ``design_radius``), the follower in its own
+        slot facing the formation's heading; inf where no neighbour is in a cone [RECON].
+
+        With jittered starts the robots do not start in formation: a neighbour that starts farther than
+        designed comes closer as the formation settles, and the start readings alone would take it for an
+        obstacle (threshold) or a robot closing in (guard)."""
+        out = np.full(self.angles.size, np.inf)
+        if self.agent not in self.slots:
+            return out
+        mine = np.asarray(self.slots[self.agent], dtype=np.float64)
+        for other, xy in self.slots.items():
+            if other == self.agent or (self.team is not None and other not in self.team):
+                continue
+            rel = np.asarray(xy, dtype=np.float64) - mine
+            raw = sonar.predicted_readings(float(np.hypot(*rel)), math.atan2(rel[1], rel[0]), self.angles,
+                                           self.positions, self.half_cone, self.cfg.design_radius)
+            out = np.minimum(out, raw)
+        return out
+
     def _leader_geometry(self, pose: np.ndarray) -> tuple[float, float]:
         rel = self.est.position - pose[:2]
         d = float(np.hypot(rel[0], rel[1]))
@@ -227,6 +268,9 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         tm = st.timers
         if t <= self._calibrate_until:  # [S0] IV: what is seen in the first seconds is the formation
             self._start_min = np.minimum(self._start_min, np.where(fired, ranges, np.inf))
+            if cfg.calibrate_design and not self._design_calibrated:  # the formation as designed, too [RECON]
+                self._start_min = np.minimum(self._start_min, self._design_readings())
+                self._design_calibrated = True
             self.thresholds = avoidance.calibrated_thresholds(self.caps, self._start_min, cfg.calibration_margin,
                                                               cfg.detect_floor)
         self._ranges = ranges
@@ -436,7 +480,10 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             self._stalled_since = t if self._stalled_since is None else self._stalled_since
         else:
             self._stalled_since = None
-        omega = float(np.clip(omega, -cfg.omega_follow_max, cfg.omega_follow_max))
+        omega_cap = cfg.omega_follow_max
+        if cfg.start_omega_max > 0.0 and t <= self._calibrate_until:  # the formation settles from its start [RECON]
+            omega_cap = min(omega_cap, cfg.start_omega_max)
+        omega = float(np.clip(omega, -omega_cap, omega_cap))
         st.flag = flag
         return v, omega
 
