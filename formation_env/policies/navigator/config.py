@@ -149,7 +149,9 @@ class NavigatorConfig:
             F2's left sonars read longer, away from F1, and F2 stalled at the ellipse). In Line the
             Triangle's start-calibrated Guard is off: ``line_gap_stop`` caps the speed instead.
         chain_form_change: a second-rank follower (F3 / F4 of the wedge) may Form Change too, to Line
-            behind its own leader. Off: see the docs (more F1-F3 contacts).
+            behind its own leader (on by default since the navmulti round, with ``chain_side_of_leader``
+            and ``final_leader_slot``; off, F3 keeps its wedge reference and meets the obstacle F1
+            avoided). Only matters with 3-4 followers.
 
     Keep Command (N-s) [RECON duration]:
         keep_time: how long the last A-mode command is held after leaving A-mode [s].
@@ -277,6 +279,31 @@ class NavigatorConfig:
             only delays N-r (the follower falls 0.3 m further behind).
         static_in_line: True: ``static_echo_age`` also works after Form Change (in Line and N-r), where the
             Line leader is the tracked robot.
+
+    3-4 followers, the Fujimori wedge (issue 10; docs section "3-4 followers") [RECON]:
+        line_slot_clearance: a Form Change lines up behind the chosen neighbour only when the Line slot
+            straight behind it is at least this [m] from every other design slot; else behind the robot
+            whose slot is there, to the tail of that column (``roles.line_tail``: in the 4-wedge F4 sits
+            0.31 m from the Line slot behind F2, so F1 lines up behind F4), and the Wait is longer by the
+            longitudinal distance between the first choice and the tail at v0. Rule: 0.45 m, a Pioneer's
+            length: two slots closer than that overlap in some heading. 0 = off.
+        chain_side_of_leader: a second-rank follower (F3 / F4, ``chain_form_change``) that Form Changes
+            lines up behind its own leader and takes that leader's side (seen from its own slot) as its
+            free side: it drives in its leader's track, and what it sees at that moment may be its own
+            leader standing in its Wait (F3 closes on F1 while the estimate lags), not the obstacle.
+        chain_keep_estimate: such a chain Form Change keeps the leader estimate (the same robot, only the
+            references change) and has no Wait: the leader is already ahead (the Line slot straight behind
+            F1 is 2 cm behind F3's wedge slot). With the Wait and the estimate re-seeded at the design
+            position, Move Prediction (Eq. 6) carried F3's estimate of F1, which stood in its own Wait,
+            0.5 m ahead, and the grown range gate then took the obstacle for F1.
+        chain_seen_obstacle: after such a chain Form Change, N-r starts only once the follower has seen
+            an obstacle (closer than ``nr_clear_distance``) after its Wait, and then the usual
+            ``nr_clear_time``: the Form Change may have come from closing on the standing leader before
+            the obstacle was in view (``nr_min_line_time`` then elapsed in front of the obstacle).
+        final_leader_slot: F-mode starts when the leader estimate is within ``final_radius`` of where the
+            design puts that leader when L is at its goal (L's goal + the leader's slot, rotated by the
+            estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader
+            stops 0.6 m or more short of L's goal, so its follower never braked with it.
     """
 
     # switches
@@ -314,7 +341,7 @@ class NavigatorConfig:
     line_gap_stop: float = 0.52
     line_gap_detect: bool = True
     line_front_free_side: bool = True
-    chain_form_change: bool = False
+    chain_form_change: bool = True
     nr_timeout: float = 30.0
     eq9_literal: bool = True
     eq8_literal: bool = False
@@ -382,6 +409,12 @@ class NavigatorConfig:
     leader_detect_side: float = 0.05
     leader_corridor: float = 0.0
     leader_lookahead: float = 1.5
+    # 3-4 followers: the Fujimori wedge (issue 10, branch navmulti; docs "3-4 followers")
+    line_slot_clearance: float = 0.45
+    chain_side_of_leader: bool = True
+    final_leader_slot: bool = True
+    chain_keep_estimate: bool = True
+    chain_seen_obstacle: bool = True
 
     def __post_init__(self) -> None:
         positive = (
@@ -451,6 +484,7 @@ class NavigatorConfig:
             "v_back",
             "lfr_back_time",
             "final_stop",
+            "line_slot_clearance",
         )
         for name in positive:
             value = getattr(self, name)

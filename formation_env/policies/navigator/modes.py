@@ -161,6 +161,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._event = None
         self._reconstructed = False
         self._free_side = 1.0
+        self._tail_extra = 0.0  # [s] extra Wait of a Form Change behind the tail of a column (reform)
+        self._chain = False  # the Form Change lined up behind the own (second-rank) leader (reform)
         self._ranges = np.full(self.angles.size, float(packet.range_max))
         self._detected = np.zeros(self.angles.size, dtype=bool)
         self._time = float(packet.time)
@@ -352,6 +354,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             and t - st.form_change_time >= cfg.nr_min_line_time
             and t - tm.last_near >= cfg.nr_clear_time
             and not self._reconstructed
+            # a chain Form Change (F3 closing on the standing F1) may come before the obstacle is seen [RECON]
+            and (not (self._chain and cfg.chain_seen_obstacle) or tm.last_near > tm.wait_until)
         ):
             self._start_reconstruction(t, pose, goal)
             if not cfg.use_position_approach:  # ablation: no drive to P, N-f re-forms the shape
@@ -401,7 +405,12 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         v_l = self.est.speed
         flag = FLAG_NF
         if goal is not None:
-            to_goal = float(np.hypot(*(np.asarray(goal) - self.est.position)))
+            stop = np.asarray(goal, dtype=np.float64)
+            if cfg.final_leader_slot and st.leader in self.slots:  # where the design stops my leader [RECON]
+                sx, sy = self.slots[st.leader]
+                c, s = math.cos(self.est.theta), math.sin(self.est.theta)
+                stop = stop + np.array([c * sx - s * sy, s * sx + c * sy])
+            to_goal = float(np.hypot(*(stop - self.est.position)))
             if to_goal < cfg.final_radius:
                 flag = FLAG_FINAL
                 span = cfg.final_radius - cfg.final_stop

@@ -100,10 +100,20 @@ class FormChangeMixin:
 
         slots = self.slots if self.team is None else {a: xy for a, xy in self.slots.items() if a in self.team}
         own = self.original[0]
+        self._tail_extra = 0.0
         if self._root() not in (None, own) and own in slots:  # second rank (chain): Line behind the own leader
+            if cfg.chain_side_of_leader:  # it drives in its leader's track: the way past is that leader's side
+                self._free_side = roles.chain_side(self.agent, own, slots, side)
             return own, np.asarray(slots[own], dtype=np.float64) - np.asarray(slots[self.agent], dtype=np.float64)
-        return roles.choose_new_leader(self.agent, slots, self.original[0], side, sees,
-                                       cfg.neighbour_behind, cfg.neighbour_radius)
+        leader, rel = roles.choose_new_leader(self.agent, slots, self.original[0], side, sees,
+                                              cfg.neighbour_behind, cfg.neighbour_radius)
+        if cfg.line_slot_clearance > 0.0 and leader in slots and self.agent in slots:
+            tail = roles.line_tail(leader, self.agent, slots, cfg.line_distance, cfg.line_slot_clearance)
+            if tail != leader:  # the Line slot behind the first choice is taken: the tail of its column
+                self._tail_extra = max(0.0, (slots[leader][0] - slots[tail][0]) / cfg.v0)
+                leader = tail
+                rel = np.asarray(slots[tail], dtype=np.float64) - np.asarray(slots[self.agent], dtype=np.float64)
+        return leader, rel
 
     def _form_change(self, t: float, pose: np.ndarray, flag: int) -> None:
         cfg = self.cfg
@@ -112,9 +122,12 @@ class FormChangeMixin:
         undo_state.flag = flag  # undone next step: already in A-mode, not entering it again
         self._undo = (undo_state, copy.deepcopy(self.est), self._line_rel.copy(), self._free_side)
         new_leader, rel = self._choose_new_leader()
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        guess = pose[:2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
-        self.est.reassign(guess, float(pose[2]))
+        # chain (F3 behind its own leader F1): the same leader, only the references change [RECON]
+        self._chain = new_leader == self.original[0] and self._root() not in (None, new_leader)
+        if not (self._chain and cfg.chain_keep_estimate):
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            guess = pose[:2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+            self.est.reassign(guess, float(pose[2]))
         self._line_rel = rel
         st.leader, st.d_ref, st.gamma_ref, st.shape_code = (
             new_leader,
@@ -128,8 +141,11 @@ class FormChangeMixin:
         st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
         st.anchor_theta = float(pose[2])
         st.anchor_set = (st.n_l, st.n_u)
-        st.timers.wait_until = t + cfg.wait_time
-        st.timers.last_fix = t
+        if self._chain and cfg.chain_keep_estimate:  # its leader is already ahead: no Wait, the estimate goes on
+            st.timers.wait_until = t
+        else:
+            st.timers.wait_until = t + cfg.wait_time + self._tail_extra  # a tail's Line slot is farther behind
+            st.timers.last_fix = t
         self._request = FormationChange(
             follower=self.agent,
             leader=new_leader,
@@ -215,6 +231,7 @@ class FormChangeMixin:
         self.refusals += 1
         if self._undo is not None:  # the request was a Form Change
             self.state, self.est, self._line_rel, self._free_side = self._undo
+            self._chain = False
             self._undo = None
             self._predict_outside_nf(pose)  # the step the undone Form Change took
             self._log(t, f"Form Change refused: {self.agent} keeps following {self.state.leader}")

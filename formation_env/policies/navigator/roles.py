@@ -6,6 +6,14 @@ leader is the neighbour of the formation design that lies farthest towards that 
 ahead of or abreast of it that its sonars actually see where the design puts them; with none, its
 own leader. Units: m, rad.
 
+More followers (the Fujimori wedge, issue 10) [RECON]: the Line slot behind the chosen neighbour
+(``line_distance`` straight behind its design slot) must be free: when another robot's design slot
+lies within ``clearance`` of it (in the 4-wedge F4 sits 0.31 m from the Line slot behind F2), the
+follower lines up behind that robot instead, and so on to the tail of that column
+(:func:`line_tail`). A second-rank follower (whose own leader is not the formation leader: F3 / F4)
+lines up behind its own leader, which is on the same side and ahead of it and so meets the
+obstacle first; its free side is the side of that leader's slot (:func:`chain_side`).
+
 Two followers blocked at once may ask for a leader cycle (each behind the other) or for one slot;
 the env grants the lower follower index and refuses the other (``formation_change``), which the
 refused follower reads from its next packet (:func:`request_granted`) and keeps its role.
@@ -85,6 +93,38 @@ def choose_new_leader(
     if best is None:
         return own_leader, np.asarray(slots.get(own_leader, (mine[0] + 0.6, mine[1])), dtype=np.float64) - mine
     return best[1], best[2]
+
+
+def line_tail(
+    leader: str,
+    agent: str,
+    slots: Mapping[str, tuple[float, float]],
+    line_distance: float,
+    clearance: float,
+) -> str:
+    """The robot ``agent`` lines up behind when it chose ``leader``: ``leader`` itself when the Line slot
+    ``line_distance`` [m] straight behind its design slot is at least ``clearance`` [m] from every other
+    design slot (``agent``'s own excepted), else the robot whose slot is nearest to that Line slot,
+    checked the same way (the tail of that column). Straight behind = along the formation's -x."""
+    chosen, seen = leader, {agent, leader}
+    while True:
+        xy = np.asarray(slots[chosen], dtype=np.float64) + np.array([-line_distance, 0.0])
+        near = [(float(np.hypot(*(np.asarray(p, dtype=np.float64) - xy))), k) for k, p in slots.items()
+                if k not in seen]
+        near = [(d, k) for d, k in near if d < clearance]
+        if not near:
+            return chosen
+        chosen = min(near)[1]
+        seen.add(chosen)
+
+
+def chain_side(agent: str, own_leader: str, slots: Mapping[str, tuple[float, float]], default: float) -> float:
+    """+1 / -1: the side of ``own_leader``'s design slot seen from ``agent``'s (``default`` when abreast
+    within 1 mm or either is not in ``slots``)."""
+    if agent not in slots or own_leader not in slots:
+        return default
+    lateral = float(slots[own_leader][1]) - float(slots[agent][1])
+    return default if abs(lateral) < 1e-3 else math.copysign(1.0, lateral)
 
 
 def request_granted(packet: SensorPacket, request: FormationChange) -> bool:
