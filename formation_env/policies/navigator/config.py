@@ -300,6 +300,10 @@ class NavigatorConfig:
             an obstacle (closer than ``nr_clear_distance``) after its Wait, and then the usual
             ``nr_clear_time``: the Form Change may have come from closing on the standing leader before
             the obstacle was in view (``nr_min_line_time`` then elapsed in front of the obstacle).
+        chain_clear_side: after a chain Form Change only the sonars on the wedge side (away from the own
+            leader's side, where the step back into the wedge slot goes) count for the N-r clearance
+            (``nr_clear_distance``): the neighbours on the other side (F2 beside F3 in the 3-wedge) are
+            always within 0.8 m and kept F3 in Line to the end.
         final_leader_slot: F-mode starts when the leader estimate is within ``final_radius`` of where the
             design puts that leader when L is at its goal (L's goal + the leader's slot, rotated by the
             estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader
@@ -415,6 +419,7 @@ class NavigatorConfig:
     final_leader_slot: bool = True
     chain_keep_estimate: bool = True
     chain_seen_obstacle: bool = True
+    chain_clear_side: bool = True
 
     def __post_init__(self) -> None:
         positive = (

@@ -266,6 +266,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             detected |= self._guard_short(ranges) & ~leader_cone
         near = ranges < cfg.nr_clear_distance
         near &= ~tracking | (ranges < leader_raw - cfg.shadow_margin)
+        if self._chain and cfg.chain_clear_side:  # back to the wedge = a step away from the leader's side [RECON]
+            near &= self._free_side * self.angles <= 0.0
         if near.any():
             tm.last_near = t
         if cfg.open_distance > 0.0:

@@ -266,7 +266,8 @@ class FormChangeMixin:
             self._log(t, f"Reconstruction done: {self.agent} tracks {st.leader} again")
             # at P the follower is in its slot: its leader is where its references put it (as at
             # the start, [S0] IV); the Eq. 9 estimate only bridged the approach [RECON]
-            self.est.reassign(fix_from_measurement(pose, st.d_ref, st.gamma_ref), self.est.theta, cfg.v0)
+            if not (self._chain and cfg.chain_keep_estimate):  # a chain tracked the same leader all along
+                self.est.reassign(fix_from_measurement(pose, st.d_ref, st.gamma_ref), self.est.theta, cfg.v0)
             _, g = self._leader_geometry(pose)
             st.n_l, st.n_u = sonar.assign_sonars(self.angles, g, cfg.assign_half_width)
         else:
