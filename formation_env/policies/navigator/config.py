@@ -295,7 +295,9 @@ class NavigatorConfig:
             references change) and has no Wait: the leader is already ahead (the Line slot straight behind
             F1 is 2 cm behind F3's wedge slot). With the Wait and the estimate re-seeded at the design
             position, Move Prediction (Eq. 6) carried F3's estimate of F1, which stood in its own Wait,
-            0.5 m ahead, and the grown range gate then took the obstacle for F1.
+            0.5 m ahead, and the grown range gate then took the obstacle for F1. In Line (A-mode, N-s) the
+            chain also holds that estimate instead of Move Prediction: its leader is the blocked robot that
+            stands in its Wait or creeps at ``v_slow``, and the follower sees it with its front sonars.
         chain_seen_obstacle: after such a chain Form Change, N-r starts only once the follower has seen
             an obstacle (closer than ``nr_clear_distance``) after its Wait, and then the usual
             ``nr_clear_time``: the Form Change may have come from closing on the standing leader before

@@ -206,7 +206,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
     def _predict_outside_nf(self, pose: np.ndarray) -> None:
         cfg = self.cfg
-        if cfg.use_move_prediction:
+        # a chain in Line holds its leader's estimate: that leader is the blocked one that stops (reform)
+        if cfg.use_move_prediction and not (self._chain and cfg.chain_keep_estimate and self._in_line()):
             self.est.move_predict()
         if cfg.use_sonar_prediction and self.state.anchor_theta is not None:
             dtheta = float(wrap_angle(pose[2] - self.state.anchor_theta))
