@@ -375,6 +375,32 @@ def test_form_change_roles_pick_the_farthest_free_neighbour_of_the_team() -> Non
     assert name == "leader_0"
 
 
+def test_line_tail_skips_a_taken_line_slot_and_chain_side_is_the_leaders_side() -> None:
+    """3-4 followers (issue 10): in the 4-wedge the Line slot behind F2 is 0.31 m from F4's slot, so F1
+    lines up behind F4; in the 3-wedge (no F4) behind F2; mirrored (F2 blocked) the Line slot behind
+    F1 is F3's place, so F2 lines up behind F3. A clearance of 0 or 0.3 m keeps the first choice."""
+    from formation_env.formation import fujimori_slots
+    from formation_env.policies.navigator import roles
+
+    four, three = fujimori_slots(4), fujimori_slots(3)
+    assert roles.line_tail("follower_1", "follower_0", four, 0.6, 0.45) == "follower_3"
+    assert roles.line_tail("follower_1", "follower_0", four, 0.6, 0.3) == "follower_1"
+    assert roles.line_tail("follower_1", "follower_0", three, 0.6, 0.45) == "follower_1"
+    assert roles.line_tail("follower_0", "follower_1", three, 0.6, 0.45) == "follower_2"
+    assert roles.line_tail("follower_0", "follower_1", fujimori_slots(2), 0.6, 0.45) == "follower_0"
+    # the own slot never counts as taken: F3 behind F1 (its Line slot is 0.155 m from F3's wedge slot)
+    assert roles.line_tail("follower_0", "follower_2", four, 0.6, 0.45) == "follower_0"
+    # F3's leader F1 is on its left, F4's leader F2 on its right; unknown agents keep the default
+    assert roles.chain_side("follower_2", "follower_0", four, -1.0) == 1.0
+    assert roles.chain_side("follower_3", "follower_1", four, 1.0) == -1.0
+    assert roles.chain_side("follower_9", "follower_1", four, 1.0) == 1.0
+
+
+def test_line_slot_clearance_must_be_non_negative() -> None:
+    with pytest.raises(ConfigError, match=r"line_slot_clearance = -0.1: must be a finite number >= 0"):
+        NavigatorConfig(line_slot_clearance=-0.1)
+
+
 def test_clamped_bearing_limits_the_cut_towards_one_side_only() -> None:
     ref, cut = 0.1, 0.05
     # towards the limited side (left, +1): turned back to ref + cut

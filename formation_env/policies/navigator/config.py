@@ -422,6 +422,9 @@ class NavigatorConfig:
     chain_keep_estimate: bool = True
     chain_seen_obstacle: bool = True
     chain_clear_side: bool = True
+    chain_reconstruct: bool = True
+    chain_stall_time: float = 1.0
+    chain_turn_radius: float = 0.5
 
     def __post_init__(self) -> None:
         positive = (
@@ -492,6 +495,8 @@ class NavigatorConfig:
             "lfr_back_time",
             "final_stop",
             "line_slot_clearance",
+            "chain_stall_time",
+            "chain_turn_radius",
         )
         for name in positive:
             value = getattr(self, name)

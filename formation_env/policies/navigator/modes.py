@@ -298,6 +298,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
         v = float(np.clip(min(command[0], self._line_gap_speed(ranges)), -cfg.v_max, cfg.v_max))
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
+        if self._chain and cfg.chain_turn_radius > 0.0 and self._in_line():  # no turning in place [RECON]
+            w = float(np.clip(w, -abs(v) / cfg.chain_turn_radius, abs(v) / cfg.chain_turn_radius))
         st.command = (v, w)
         self.prev_theta = float(pose[2])
         return v, w
@@ -359,6 +361,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             and not self._reconstructed
             # a chain Form Change (F3 closing on the standing F1) may come before the obstacle is seen [RECON]
             and (not (self._chain and cfg.chain_seen_obstacle) or tm.last_near > tm.wait_until)
+            and (cfg.chain_reconstruct or not self._chain)
         ):
             self._start_reconstruction(t, pose, goal)
             if not cfg.use_position_approach:  # ablation: no drive to P, N-f re-forms the shape
@@ -368,6 +371,9 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             command = self._approach_step(t, pose, previous_flag)
             if command is not None:
                 return command
+        if (cfg.chain_stall_time > 0.0 and self._stalled_since is not None
+                and t - self._stalled_since >= cfg.chain_stall_time and self._judge_chain_stall()):
+            self._form_change(t, pose, st.flag)  # held behind its own leader, which stopped: Line behind it
         return self._follow(t, pose, ranges, fired, goal)
 
     def _follow(

@@ -84,6 +84,14 @@ class FormChangeMixin:
             and (self._root() in (None, self.original[0]) or cfg.chain_form_change)
         )
 
+    def _judge_chain_stall(self) -> bool:
+        """Whether a second-rank follower held at standstill by its guard (its leader stopped in front of
+        it: the blocked leader's Wait) changes to Line behind that leader now (``chain_stall_time``)."""
+        cfg = self.cfg
+        own = self.original[0]
+        return (cfg.use_form_change and cfg.chain_form_change and not self.state.form_changed
+                and self.agent in self.slots and own in self.slots and self._root() not in (None, own))
+
     def _root(self) -> str | None:
         """The formation leader of the design (its slot is the origin)."""
         return next((k for k, xy in self.slots.items() if abs(xy[0]) < 1e-9 and abs(xy[1]) < 1e-9), None)
