@@ -306,6 +306,20 @@ class NavigatorConfig:
             leader's side, where the step back into the wedge slot goes) count for the N-r clearance
             (``nr_clear_distance``): the neighbours on the other side (F2 beside F3 in the 3-wedge) are
             always within 0.8 m and kept F3 in Line to the end.
+        chain_reconstruct: False (default): a chain follower stays in Line behind its own leader to the end
+            (no N-r): its Line slot is 0.155 m from its wedge slot (F3: 0.6 m straight behind F1 instead of
+            0.6 m at 15 deg), which changes no final pairwise distance of the wedge by more than 0.09 m, and
+            its step back at the goal, 0.5 m behind a stopping leader, ended in F1-F3 contacts (packaged,
+            3 followers, seeds 0-19: 6/20 with it, 10/20 without).
+        chain_stall_time: a second-rank follower held at standstill by its guard for this long [s] (its
+            leader stopped right in front of it: the blocked leader's Wait) makes the chain Form Change
+            without waiting for an obstacle detection. Rule: 1 s = ``keep_time``, well inside the leader's
+            5 s Wait, so that the follower is in its leader's track when that leader moves off sideways.
+            0 = off.
+        chain_turn_radius: a chain follower in Line, and a follower in N-r with a design neighbour straight
+            behind it (``reform._leads_behind``), turns no tighter than this radius [m] (|omega| <= |v| / r):
+            turning in place sweeps a Pioneer's corners 0.30 m from its centre, into a neighbour 0.55 m
+            away. Rule: 0.5 m, the Line's centre distance less a half length (0.6 - 0.1). 0 = off.
         final_leader_slot: F-mode starts when the leader estimate is within ``final_radius`` of where the
             design puts that leader when L is at its goal (L's goal + the leader's slot, rotated by the
             estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader
@@ -422,7 +436,7 @@ class NavigatorConfig:
     chain_keep_estimate: bool = True
     chain_seen_obstacle: bool = True
     chain_clear_side: bool = True
-    chain_reconstruct: bool = True
+    chain_reconstruct: bool = False
     chain_stall_time: float = 1.0
     chain_turn_radius: float = 0.5
 
