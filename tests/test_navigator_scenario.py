@@ -1,7 +1,7 @@
 """Scenario-level tests of the navigator on ``fujimori2018_large_obstacle`` and its variants (issue 10).
 
 One module-scoped sweep of 20 seeds of the packaged world (about 30 s) feeds the rate and the
-structural tests; a few more episodes cover the mirrored world, 1 and 3 followers and the random
+structural tests; a few more episodes cover the mirrored world, 1, 3 and 4 followers and the random
 large-obstacle family.
 """
 
@@ -119,13 +119,42 @@ def test_one_follower_succeeds_and_lines_up_behind_its_leader() -> None:
         assert judge(res).success, judge(res).cause
 
 
-def test_runs_with_3_followers() -> None:
-    res = _run(scenario_variant(n_followers=3), 0)
-    assert len(res.log.agents) == 4
-    assert np.all(np.isfinite(res.log.actions))
-    fc = [e for e in res.log.events if "formation change: follows" in e[2]]
-    assert fc and fc[0][1] == "follower_0"  # F1 met the obstacle and changed its shape
-    assert not any(e[1] == "follower_2" for e in fc)  # F3 follows F1 and keeps its shape
+def _changes(res: Any) -> list[tuple[float, str, str]]:
+    return [e for e in res.log.events if "formation change: follows" in e[2]]
+
+
+@pytest.fixture(scope="module")
+def three_followers() -> dict[int, Any]:
+    return {s: _run(scenario_variant(n_followers=3), s) for s in range(6)}
+
+
+def test_3_followers_line_up_in_a_chain_and_pass(three_followers: dict[int, Any]) -> None:
+    """Wedge of 3 (issue 10): F1 lines up behind F2, F3 (blocked on the same side, behind F1) lines up
+    behind its own leader F1; nothing is refused, commands stay finite. Honest floor: measured 10/20 over
+    seeds 0-19 with the navmulti defaults (docs/policies_navigator.md, "3-4 followers")."""
+    for res in three_followers.values():
+        assert len(res.log.agents) == 4
+        assert np.all(np.isfinite(res.log.actions))
+        fc = _changes(res)
+        assert fc and fc[0][1] == "follower_0" and "follower_1" in fc[0][2]
+        assert any(e[1] == "follower_2" and "follower_0" in e[2] for e in fc), fc
+        assert not any("refused" in e[2] for e in res.log.events)
+    outcomes = [judge(r) for r in three_followers.values()]
+    assert sum(o.success for o in outcomes) >= 2, [o.cause for o in outcomes]
+
+
+def test_4_followers_line_up_behind_the_tail_without_a_crash() -> None:
+    """Wedge of 4: the Line slot behind F2 is 0.31 m from F4's slot, so F1 lines up behind F4 (the tail of
+    the free column) and F3 behind F1; the env refuses nothing and every command is finite. The 4-follower
+    success rate is below target (docs), so only the structure is asserted here."""
+    for seed in range(2):
+        res = _run(scenario_variant(n_followers=4), seed)
+        assert len(res.log.agents) == 5
+        assert np.all(np.isfinite(res.log.actions))
+        fc = _changes(res)
+        assert fc and fc[0][1] == "follower_0" and "follower_3" in fc[0][2], fc
+        assert any(e[1] == "follower_2" and "follower_0" in e[2] for e in fc), fc
+        assert not any("refused" in e[2] for e in res.log.events)
 
 
 def test_random_large_obstacle_family_runs() -> None:
