@@ -317,10 +317,11 @@ class NavigatorConfig:
             without waiting for an obstacle detection. Rule: 1 s = ``keep_time``, well inside the leader's
             5 s Wait, so that the follower is in its leader's track when that leader moves off sideways.
             0 = off.
-        chain_turn_radius: a chain follower in Line, and a follower in N-r with a design neighbour straight
-            behind it (``reform._leads_behind``), turns no tighter than this radius [m] (|omega| <= |v| / r):
-            turning in place sweeps a Pioneer's corners 0.30 m from its centre, into a neighbour 0.55 m
-            away. Rule: 0.5 m, the Line's centre distance less a half length (0.6 - 0.1). 0 = off.
+        chain_turn_radius: a chain follower in Line turns no tighter than this radius [m]
+            (|omega| <= |v| / r): turning in place sweeps a Pioneer's corners 0.30 m from its centre, into
+            its leader 0.55 m away. Rule: 0.5 m, the Line's centre distance less 0.1 m. 0 = off. (The same
+            limit on F1's N-r, which has F3 behind it, removed the F1-F3 contacts right after N-r start but
+            made F1 arrive later: 5/20 against 10/20 on seeds 0-19; not kept.)
         final_leader_slot: F-mode starts when the leader estimate is within ``final_radius`` of where the
             design puts that leader when L is at its goal (L's goal + the leader's slot, rotated by the
             estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader

@@ -298,8 +298,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
         v = float(np.clip(min(command[0], self._line_gap_speed(ranges)), -cfg.v_max, cfg.v_max))
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
-        turn_limited = (self._chain and self._in_line()) or (st.reconstruction is not None and self._leads_behind())
-        if cfg.chain_turn_radius > 0.0 and turn_limited:  # no turning in place next to a neighbour [RECON]
+        if self._chain and cfg.chain_turn_radius > 0.0 and self._in_line():  # no turning in place [RECON]
             w = float(np.clip(w, -abs(v) / cfg.chain_turn_radius, abs(v) / cfg.chain_turn_radius))
         st.command = (v, w)
         self.prev_theta = float(pose[2])

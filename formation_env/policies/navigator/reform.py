@@ -92,22 +92,6 @@ class FormChangeMixin:
         return (cfg.use_form_change and cfg.chain_form_change and not self.state.form_changed
                 and self.agent in self.slots and own in self.slots and self._root() not in (None, own))
 
-    def _leads_behind(self) -> bool:
-        """Whether the design puts a robot of the team straight behind me (less than ``line_distance`` +
-        ``line_slot_clearance`` behind and ``line_slot_clearance`` sideways [m]: F3 behind F1 in the wedge),
-        into which my rear corners would sweep if I turned in place."""
-        cfg = self.cfg
-        if self.agent not in self.slots:
-            return False
-        mine = np.asarray(self.slots[self.agent], dtype=np.float64)
-        for other, xy in self.slots.items():
-            if other == self.agent or (self.team is not None and other not in self.team):
-                continue
-            rel = np.asarray(xy, dtype=np.float64) - mine
-            if -(cfg.line_distance + cfg.line_slot_clearance) <= rel[0] < 0.0 and abs(rel[1]) < cfg.line_slot_clearance:
-                return True
-        return False
-
     def _root(self) -> str | None:
         """The formation leader of the design (its slot is the origin)."""
         return next((k for k, xy in self.slots.items() if abs(xy[0]) < 1e-9 and abs(xy[1]) < 1e-9), None)
