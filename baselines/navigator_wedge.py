@@ -1,8 +1,9 @@
 """Traces of the navigator with 3 and 4 followers (the Fujimori wedge) on the packaged world (issue 10).
 
 One episode per follower count (shipped noise), each robot's true trace with its footprint every 10 s,
-the formation changes (stars: Form Change and the N-r request) and the obstacle; the title says whether the episode succeeded and,
-if not, the first failure. Writes ``docs/img/navigator_wedge.png`` (or ``--out``). Units: m, s.
+the formation changes (stars: Form Change and the N-r request) and the obstacle; the title says
+whether the episode succeeded and, if not, the first failure. Writes ``docs/img/navigator_wedge.png``
+(or ``--out``). Units: m, s.
 
     MPLBACKEND=Agg PYTHONPATH=$PWD python baselines/navigator_wedge.py --seed 1
 """
@@ -58,7 +59,8 @@ def main(argv: list[str] | None = None) -> None:
                 i, k = log.agents.index(agent), int(round(t / log.dt))
                 ax.plot(*log.true_pose[min(k, len(log.time) - 1), i, :2], "*", color=colours[i], ms=11, mec="k")
         verdict = "success" if out.success else f"failed: {out.cause}"
-        ax.set_title(f"{n} followers, seed {args.seed}: {verdict}\nstars = formation changes (Form Change, N-r request), boxes every 10 s", fontsize=9)
+        ax.set_title(f"{n} followers, seed {args.seed}: {verdict}\n"
+                     "stars = formation changes (Form Change, N-r request), boxes every 10 s", fontsize=9)
         ax.set_aspect("equal")
         ax.set_ylabel("y [m]")
         ax.set_ylim(-1.3, 1.3)
