@@ -287,7 +287,9 @@ class NavigatorConfig:
             0.31 m from the Line slot behind F2, so F1 lines up behind F4), and the Wait is longer by the
             longitudinal distance between the first choice and the tail at v0. Rule: 0.45 m, a Pioneer's
             length: two slots closer than that overlap in some heading. Only for a chosen neighbour, not for
-            the fallback behind the own leader (no neighbour seen). 0 = off.
+            the fallback behind the own leader (no neighbour seen), and only when the episode's team is
+            known (``NavigatorPolicy.set_team``; the runners set it): a design slot may be an absent robot.
+            0 = off.
         chain_side_of_leader: a second-rank follower (F3 / F4, ``chain_form_change``) that Form Changes
             lines up behind its own leader and takes that leader's side (seen from its own slot) as its
             free side: it drives in its leader's track, and what it sees at that moment may be its own

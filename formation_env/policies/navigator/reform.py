@@ -116,7 +116,9 @@ class FormChangeMixin:
         leader, rel = roles.choose_new_leader(self.agent, slots, self.original[0], side, sees,
                                               cfg.neighbour_behind, cfg.neighbour_radius)
         # a chosen neighbour only: the fallback behind the own leader (no neighbour seen) stays [S0]'s rule
-        if cfg.line_slot_clearance > 0.0 and leader != own and leader in slots and self.agent in slots:
+        # and only with the episode's team known (``set_team``): the design's other slots may be absent robots
+        if (cfg.line_slot_clearance > 0.0 and self.team is not None and leader != own and leader in slots
+                and self.agent in slots):
             tail = roles.line_tail(leader, self.agent, slots, cfg.line_distance, cfg.line_slot_clearance)
             if tail != leader:  # the Line slot behind the first choice is taken: the tail of its column
                 self._tail_extra = max(0.0, (slots[leader][0] - slots[tail][0]) / cfg.v0)
