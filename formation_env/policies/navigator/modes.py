@@ -164,6 +164,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._event = None
         self._reconstructed = False
         self._free_side = 1.0
+        self._tail_extra = 0.0  # [s] extra Wait of a Form Change behind the tail of a column (reform)
+        self._chain = False  # the Form Change lined up behind the own (second-rank) leader (reform)
         self._ranges = np.full(self.angles.size, float(packet.range_max))
         self._detected = np.zeros(self.angles.size, dtype=bool)
         self._time = float(packet.time)
@@ -245,7 +247,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
     def _predict_outside_nf(self, pose: np.ndarray) -> None:
         cfg = self.cfg
-        if cfg.use_move_prediction:
+        # a chain in Line holds its leader's estimate: that leader is the blocked one that stops (reform)
+        if cfg.use_move_prediction and not (self._chain and cfg.chain_keep_estimate and self._in_line()):
             self.est.move_predict()
         if cfg.use_sonar_prediction and self.state.anchor_theta is not None:
             dtheta = float(wrap_angle(pose[2] - self.state.anchor_theta))
@@ -308,6 +311,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             detected |= self._guard_short(ranges) & ~leader_cone
         near = ranges < cfg.nr_clear_distance
         near &= ~tracking | (ranges < leader_raw - cfg.shadow_margin)
+        if self._chain and cfg.chain_clear_side:  # back to the wedge = a step away from the leader's side [RECON]
+            near &= self._free_side * self.angles <= 0.0
         if near.any():
             tm.last_near = t
         if cfg.open_distance > 0.0:
@@ -337,6 +342,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
         v = float(np.clip(min(command[0], self._line_gap_speed(ranges)), -cfg.v_max, cfg.v_max))
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
+        if self._chain and cfg.chain_turn_radius > 0.0 and self._in_line():  # no turning in place [RECON]
+            w = float(np.clip(w, -abs(v) / cfg.chain_turn_radius, abs(v) / cfg.chain_turn_radius))
         st.command = (v, w)
         self.prev_theta = float(pose[2])
         return v, w
@@ -396,6 +403,9 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             and t - st.form_change_time >= cfg.nr_min_line_time
             and t - tm.last_near >= cfg.nr_clear_time
             and not self._reconstructed
+            # a chain Form Change (F3 closing on the standing F1) may come before the obstacle is seen [RECON]
+            and (not (self._chain and cfg.chain_seen_obstacle) or tm.last_near > tm.wait_until)
+            and (cfg.chain_reconstruct or not self._chain)
         ):
             self._start_reconstruction(t, pose, goal)
             if not cfg.use_position_approach:  # ablation: no drive to P, N-f re-forms the shape
@@ -405,6 +415,9 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             command = self._approach_step(t, pose, previous_flag)
             if command is not None:
                 return command
+        if (cfg.chain_stall_time > 0.0 and self._stalled_since is not None
+                and t - self._stalled_since >= cfg.chain_stall_time and self._judge_chain_stall()):
+            self._form_change(t, pose, st.flag)  # held behind its own leader, which stopped: Line behind it
         return self._follow(t, pose, ranges, fired, goal)
 
     def _follow(
@@ -445,7 +458,12 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         v_l = self.est.speed
         flag = FLAG_NF
         if goal is not None:
-            to_goal = float(np.hypot(*(np.asarray(goal) - self.est.position)))
+            stop = np.asarray(goal, dtype=np.float64)
+            if cfg.final_leader_slot and st.leader in self.slots:  # where the design stops my leader [RECON]
+                sx, sy = self.slots[st.leader]
+                c, s = math.cos(self.est.theta), math.sin(self.est.theta)
+                stop = stop + np.array([c * sx - s * sy, s * sx + c * sy])
+            to_goal = float(np.hypot(*(stop - self.est.position)))
             if to_goal < cfg.final_radius:
                 flag = FLAG_FINAL
                 span = cfg.final_radius - cfg.final_stop
