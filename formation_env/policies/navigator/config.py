@@ -382,6 +382,21 @@ class NavigatorConfig:
     leader_detect_side: float = 0.05
     leader_corridor: float = 0.0
     leader_lookahead: float = 1.5
+    # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
+    leader_pass: bool = True
+    leader_pass_trigger: float = 2.5
+    leader_pass_lookahead: float = 3.0
+    leader_pass_margin: float = 0.2
+    leader_pass_body: float = 0.2
+    leader_pass_omega: float = 0.1
+    leader_pass_delay: float = 3.0
+    leader_pass_max_heading: float = math.radians(60.0)
+    leader_pass_pursuit: float = 1.0
+    leader_pass_max_lane: float = 2.5
+    leader_map_cell: float = 0.05
+    leader_map_threshold: float = 2.0
+    open_close_rate: float = 0.03
+    final_longitudinal_gain: float = 0.5
 
     def __post_init__(self) -> None:
         positive = (
@@ -418,6 +433,9 @@ class NavigatorConfig:
             "leader_detect_side",
             "open_lookahead",
             "leader_lookahead",
+            "leader_pass_trigger", "leader_pass_lookahead", "leader_pass_omega", "leader_pass_max_heading",
+            "leader_pass_pursuit", "leader_pass_max_lane", "leader_map_cell",
+            "leader_map_threshold",
             "open_half_angle",
             "back_time",
         )
@@ -426,6 +444,8 @@ class NavigatorConfig:
             "calibration_time",
             "guard_margin",
             "leader_corridor",
+            "leader_pass_margin", "leader_pass_body", "leader_pass_delay", "open_close_rate",
+            "final_longitudinal_gain",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

@@ -16,6 +16,7 @@ import numpy as np
 
 from formation_env.kinematics import wrap_angle
 from formation_env.policies.navigator import avoidance
+from formation_env.policies.navigator.leader_map import SonarGrid
 from formation_env.policies.navigator.config import (
     A_FLAGS,
     FLAG_FINAL,
@@ -41,6 +42,7 @@ class LeaderNavigator:
 
     def __init__(self, config: NavigatorConfig) -> None:
         self.cfg = config
+        self.team: frozenset[str] | None = None  # agents of the episode (``NavigatorLeaderPolicy.set_team``)
 
     def reset(self, packet: SensorPacket) -> None:
         cfg = self.cfg
@@ -63,6 +65,17 @@ class LeaderNavigator:
         self.positions = np.asarray(packet.sonar_positions, dtype=np.float64).reshape(-1, 2)
         self.corridor_side = 0.0  # +1 / -1 while side-stepping an obstacle in the corridor, 0 otherwise
         self.a_since = -math.inf  # when the leader last entered A-mode [s] (``leader_ramp_time``)
+        # formation pass (``leader_pass``): the line frame (start -> goal), the sonar map, the chosen side
+        self.start = np.asarray(packet.pose_estimate, dtype=np.float64)[:2].copy()
+        self.half_cone = 0.5 * float(packet.cone_width)
+        self.range_max = float(packet.range_max)
+        self.grid: SonarGrid | None = None
+        self.pass_side = 0.0  # +1: passing the obstacle on its left (the formation moves to +b), -1 right, 0 none
+        self.pass_since = -math.inf
+        self.lane = 0.0
+        self.scale = 1.0  # 1: the formation's corridor is planned, 0: only L's own (no room for the formation)
+        self.passed = False  # after a pass the goal is sought turning at up to ``leader_pass_omega``
+        self.extent: tuple[float, float, float] | None = None  # (left, right, rear) of the formation [m]
 
     def step(self, packet: SensorPacket) -> tuple[float, float]:
         cfg = self.cfg
@@ -82,6 +95,11 @@ class LeaderNavigator:
             detected &= ranges < float(np.hypot(*(np.asarray(goal) - pose[:2]))) + cfg.final_radius
         if cfg.leader_corridor > 0.0:
             return self._corridor_step(t, pose, ranges, goal)
+        if cfg.leader_pass and goal is not None:
+            command = self._pass_step(t, pose, ranges, np.asarray(packet.sonar_fired, dtype=bool), goal)
+            if command is not None:
+                self.command = command
+                return command
         flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
         if t < self.back_until:
             flag = avoidance.FLAG_BACK
@@ -150,6 +168,150 @@ class LeaderNavigator:
         self.command = command
         return command
 
+    # ------------------------------------------------------------ formation pass [RECON]
+    def _formation_extent(self) -> tuple[float, float, float]:
+        """(left, right, rear) [m]: how far the formation's bodies reach left of, right of and behind L's
+        centre line / centre in the design (slots of the episode's agents + ``leader_pass_body``)."""
+        if self.extent is None:
+            cfg = self.cfg
+            slots = cfg.slots()
+            if self.team is not None:
+                slots = {a: xy for a, xy in slots.items() if a in self.team}
+            # an opened follower (``open_distance``) keeps its bearing reference: every slot moves out along
+            # its line to the leader by open_distance
+            pts = []
+            for xy in slots.values():
+                r = math.hypot(xy[0], xy[1])
+                k = (r + cfg.open_distance) / r if r > 1e-9 else 1.0
+                pts.append((k * xy[0], k * xy[1]))
+            ys = [xy[1] for xy in pts]
+            xs = [xy[0] for xy in pts]
+            body = cfg.leader_pass_body
+            self.extent = (max(ys) + body, -min(ys) + body, -min(xs) + body)
+        return self.extent
+
+    def _line_frame(self, goal: np.ndarray) -> tuple[np.ndarray, float]:
+        d = np.asarray(goal, dtype=np.float64) - self.start
+        return self.start, float(math.atan2(d[1], d[0]))
+
+    def _update_map(self, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray, goal: np.ndarray) -> None:
+        cfg = self.cfg
+        if self.grid is None:
+            g = np.asarray(goal, dtype=np.float64)
+            lo = np.minimum(self.start, g) - cfg.leader_pass_lookahead - 1.0
+            hi = np.maximum(self.start, g) + cfg.leader_pass_lookahead + 1.0
+            self.grid = SonarGrid((lo[0], hi[0]), (lo[1], hi[1]), cfg.leader_map_cell, cfg.leader_pass_lookahead,
+                                  cfg.leader_map_cell)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        for i in np.flatnonzero(fired):
+            px, py = self.positions[i]
+            origin = pose[:2] + np.array([c * px - s * py, s * px + c * py])
+            self.grid.update(origin, float(pose[2] + self.angles[i]), float(ranges[i]), self.half_cone,
+                             self.range_max)
+
+    def _push(self, cells: np.ndarray, side: float, lane: float) -> float:
+        """The lane (lateral offset b [m] of L's centre in the line frame) nearest ``lane`` towards ``side`` at
+        which the formation's corridor (its extent + ``leader_pass_margin``) holds no occupied cell."""
+        left, right, _ = self._formation_extent()
+        if self.scale < 1.0:  # no room for the formation: L's own body only (its followers Form Change)
+            own = self.cfg.leader_pass_body
+            left, right = own, own
+        m = self.cfg.leader_pass_margin * self.scale + 0.5 * self.cfg.leader_map_cell
+        for _ in range(100):
+            inside = (cells[:, 1] > lane - right - m) & (cells[:, 1] < lane + left + m)
+            if not inside.any():
+                return lane
+            lane = (float(np.max(cells[inside, 1])) + right + m if side > 0
+                    else float(np.min(cells[inside, 1])) - left - m)
+            if abs(lane) > self.cfg.leader_pass_max_lane:
+                return math.copysign(math.inf, side)
+        return lane
+
+    def _goal_corridor_clear(self, occ: np.ndarray, pose: np.ndarray, goal: np.ndarray) -> bool:
+        """Whether no occupied cell lies in the formation's corridor (extent + ``leader_pass_margin``) along
+        the straight line from L to its goal, from the formation's depth behind L up to the goal."""
+        if occ.size == 0:
+            return True
+        left, right, rear = self._formation_extent()
+        m = self.cfg.leader_pass_margin + 0.5 * self.cfg.leader_map_cell
+        g = np.asarray(goal, dtype=np.float64) - pose[:2]
+        dist = float(np.hypot(g[0], g[1]))
+        if dist < 1e-6:
+            return True
+        u = g / dist
+        d = occ - pose[:2]
+        along = d[:, 0] * u[0] + d[:, 1] * u[1]
+        lateral = -d[:, 0] * u[1] + d[:, 1] * u[0]
+        hit = (along > -rear) & (along < dist) & (lateral > -right - m) & (lateral < left + m)
+        return not bool(hit.any())
+
+    def _pass_step(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
+                   goal: np.ndarray) -> tuple[float, float] | None:
+        """Formation pass [RECON] (``leader_pass``): when both front sonars see an obstacle within
+        ``leader_pass_trigger`` [m] (nearer than the goal), the leader plans a lane beside it from its sonar map
+        wide enough for the whole formation (design extent + ``leader_pass_margin``) on the side needing the
+        shorter step, and pursues it at v0 turning at most ``leader_pass_omega``; it keeps the lane while map
+        cells within the formation's depth behind it and ``leader_pass_lookahead`` ahead need it, then returns
+        to the start-goal line. None: no pass (the reactive leader below acts)."""
+        cfg = self.cfg
+        self._update_map(pose, ranges, fired, goal)
+        origin, phi = self._line_frame(goal)
+        cp, sp = math.cos(phi), math.sin(phi)
+        rel = pose[:2] - origin
+        a_l, b_l = float(rel[0] * cp + rel[1] * sp), float(-rel[0] * sp + rel[1] * cp)
+        a_goal = float(np.dot(np.asarray(goal) - origin, [cp, sp]))
+        dist_goal = float(np.hypot(*(np.asarray(goal) - pose[:2])))
+        _, _, rear = self._formation_extent()
+        occ = self.grid.occupied(cfg.leader_map_threshold)
+        if occ.size:
+            d = occ - origin
+            cells = np.stack([d[:, 0] * cp + d[:, 1] * sp, -d[:, 0] * sp + d[:, 1] * cp], axis=-1)
+            window = (cells[:, 0] > a_l - rear) & (cells[:, 0] < a_l + cfg.leader_pass_lookahead)
+            cells = cells[window & (cells[:, 0] < a_goal + cfg.final_radius)]
+        else:
+            cells = np.zeros((0, 2))
+        if self.pass_side == 0.0:
+            front = np.abs(self.angles) < np.radians(20.0)
+            near = (ranges < cfg.leader_pass_trigger) & (ranges < dist_goal)
+            if not (front.any() and bool(np.all(near[front]))):
+                return None
+            for scale in (1.0, 0.0):  # the formation's corridor; where there is no room for it, L's own
+                self.scale = scale
+                lanes = {side: self._push(cells, side, 0.0) for side in (1.0, -1.0)}
+                side = 1.0 if abs(lanes[1.0]) <= abs(lanes[-1.0]) else -1.0
+                if math.isfinite(lanes[side]):
+                    break
+            if not math.isfinite(lanes[side]):
+                return None
+            self.pass_side, self.pass_since, self.lane = side, t, lanes[side]
+        for scale in (1.0, 0.0):  # what the map needs now (phantom echoes clear up): the formation's corridor first
+            self.scale = scale
+            lane = self._push(cells, self.pass_side, 0.0)
+            if math.isfinite(lane):
+                self.lane = lane
+                break
+        if (self.lane == 0.0 or self._goal_corridor_clear(occ, pose, goal)) and t - self.pass_since >= cfg.leader_pass_delay:
+            # passed (the straight way to the goal is wide enough for the formation): head for the goal
+            self.pass_side = 0.0
+            self.passed = True
+            return None
+        front = np.abs(self.angles) < np.radians(20.0)
+        if bool(np.any(front & (ranges < cfg.back_distance))):
+            self.flag = avoidance.FLAG_BACK
+            return 0.0, 0.0
+        cap = cfg.leader_pass_max_heading
+        delaying = t - self.pass_since < cfg.leader_pass_delay
+        if delaying:  # straight on at half speed while the followers open up
+            cap = 0.0
+        psi = float(np.clip(math.atan2(self.lane - b_l, cfg.leader_pass_pursuit), -cap, cap))
+        err = float(wrap_angle(phi + psi - pose[2]))
+        omega = float(np.clip(cfg.leader_heading_gain * err, -cfg.leader_pass_omega, cfg.leader_pass_omega))
+        self.flag = avoidance.FLAG_FRONT if self.lane != 0.0 else FLAG_NS
+        v = cfg.v0 * max(0.0, math.cos(err))
+        if dist_goal < cfg.final_radius:
+            v *= float(np.clip((dist_goal - cfg.final_stop) / (cfg.final_radius - cfg.final_stop), 0.0, 1.0))
+        return v, omega
+
     def _free_side(self, detected: np.ndarray, ranges: np.ndarray, pose: np.ndarray, goal: np.ndarray | None) -> float:
         """+1 turn left / -1 right: away from the detections' mean bearing (towards the goal on a tie)."""
         mean = float(np.mean(self.angles[detected])) if detected.any() else 0.0
@@ -187,8 +349,19 @@ class LeaderNavigator:
         dx, dy = float(goal[0] - pose[0]), float(goal[1] - pose[1])
         dist = math.hypot(dx, dy)
         self.goal_distance = dist
-        err = float(wrap_angle(math.atan2(dy, dx) - pose[2]))
-        omega = float(np.clip(cfg.leader_heading_gain * err, -cfg.leader_omega, cfg.leader_omega))
+        aim = math.atan2(dy, dx)
+        if self.passed:  # back onto the start-goal line (the formation arrives straight), at most to the goal
+            origin, phi = self._line_frame(goal)
+            cp, sp = math.cos(phi), math.sin(phi)
+            rel = pose[:2] - origin
+            a_l, b_l = float(rel[0] * cp + rel[1] * sp), float(-rel[0] * sp + rel[1] * cp)
+            a_goal = float(np.dot(np.asarray(goal) - origin, [cp, sp]))
+            ahead = min(cfg.leader_pass_pursuit, a_goal - a_l)
+            if ahead > 0.05:
+                aim = phi + math.atan2(-b_l, ahead)
+        err = float(wrap_angle(aim - pose[2]))
+        cap = max(cfg.leader_omega, cfg.leader_pass_omega) if self.passed else cfg.leader_omega
+        omega = float(np.clip(cfg.leader_heading_gain * err, -cap, cap))
         v = cfg.v0 * max(0.0, math.cos(err))
         if dist < cfg.final_radius:
             self.flag = FLAG_FINAL

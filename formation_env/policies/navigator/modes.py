@@ -165,6 +165,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._detected = np.zeros(self.angles.size, dtype=bool)
         self._time = float(packet.time)
         self._far_seen = -math.inf
+        self._opened = 0.0  # [m] the opening added to d_ref now (``open_close_rate`` ramps it down)
         self._stalled_since: float | None = None
         self._range_max = float(packet.range_max)
         self._echoes = (None if cfg.static_echo_age <= 0.0 else
@@ -414,8 +415,11 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             self._far_seen = -math.inf
         if cfg.close_in_line and self._in_line():  # in Line the follower drives in its leader's track: no opening
             self._far_seen = -math.inf
-        if cfg.open_distance > 0.0 and t - self._far_seen <= cfg.open_hold:  # open up: the leader will turn
-            d_ref += cfg.open_distance
+        opening = cfg.open_distance if cfg.open_distance > 0.0 and t - self._far_seen <= cfg.open_hold else 0.0
+        if cfg.open_close_rate > 0.0 and opening < self._opened:  # close up gently [RECON, navrand]
+            opening = max(opening, self._opened - cfg.open_close_rate * self.dt)
+        self._opened = opening
+        d_ref += opening  # open up: the leader will turn
         v, omega = smi_command(
             d,
             g,
@@ -430,6 +434,13 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         )
         if flag == FLAG_FINAL:
             v = max(v, -cfg.v_slow)
+            if cfg.final_longitudinal_gain > 0.0:  # [RECON, navrand] stop at the slot's distance *behind* L
+                # (along L's estimated heading), not at d_ref: a follower wider than its slot that closed to d_ref
+                # would be ahead of its slot, where the Triangle's 3.5 cm corner gap to L closes
+                rel = self.est.position - pose[:2]
+                lon = float(rel[0] * math.cos(theta_l) + rel[1] * math.sin(theta_l))
+                lon_ref = st.d_ref * math.cos(st.gamma_ref)
+                v = min(v, max(-cfg.v_slow, v_l + cfg.final_longitudinal_gain * (lon - lon_ref)))
         cap = self._guard_speed(ranges)
         v = min(v, cap)
         if cap <= 0.1 * cfg.v0 and v <= 0.1 * cfg.v0:  # held up by the guard: a neighbour or an obstacle

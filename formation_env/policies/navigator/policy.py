@@ -100,6 +100,11 @@ class NavigatorLeaderPolicy(BasePolicy):
         self.core.reset(packet)
         self._started = True
 
+    def set_team(self, agents: tuple[str, ...] | list[str]) -> None:
+        """The agents of the episode (design knowledge): the formation pass clears their slots only."""
+        self.core.team = frozenset(agents)
+        self.core.extent = None
+
     def act(self, packet: SensorPacket) -> np.ndarray:
         if not self._started:
             raise ConfigError(f"{self.name}: act() before reset()")
