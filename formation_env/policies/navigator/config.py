@@ -397,6 +397,10 @@ class NavigatorConfig:
     leader_map_threshold: float = 2.0
     open_close_rate: float = 0.03
     final_longitudinal_gain: float = 0.5
+    leader_settle_time: float = 20.0
+    leader_pass_stop: float = 0.4
+    leader_pass_slow: float = 1.0
+    leader_settle_speed: float = 0.5
 
     def __post_init__(self) -> None:
         positive = (
@@ -445,7 +449,8 @@ class NavigatorConfig:
             "guard_margin",
             "leader_corridor",
             "leader_pass_margin", "leader_pass_body", "leader_pass_delay", "open_close_rate",
-            "final_longitudinal_gain",
+            "final_longitudinal_gain", "leader_settle_time", "leader_settle_speed",
+            "leader_pass_stop", "leader_pass_slow",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

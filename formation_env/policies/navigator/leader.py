@@ -74,6 +74,7 @@ class LeaderNavigator:
         self.pass_since = -math.inf
         self.lane = 0.0
         self.scale = 1.0  # 1: the formation's corridor is planned, 0: only L's own (no room for the formation)
+        self.pass_end = -math.inf
         self.passed = False  # after a pass the goal is sought turning at up to ``leader_pass_omega``
         self.extent: tuple[float, float, float] | None = None  # (left, right, rear) of the formation [m]
 
@@ -121,7 +122,7 @@ class LeaderNavigator:
             command = self.a_command
             self.flag = FLAG_NS
         else:
-            command = self._seek(pose, goal)
+            command = self._seek(pose, goal, t)
         v = float(np.clip(command[0], -cfg.v_max, cfg.v_max))
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
         self.command = (v, w)
@@ -164,7 +165,7 @@ class LeaderNavigator:
             command = (cfg.v0, 0.0)  # beside the obstacle: hold the heading until it is passed
         else:
             self.corridor_side = 0.0
-            command = self._seek(pose, goal)
+            command = self._seek(pose, goal, t)
         self.command = command
         return command
 
@@ -294,11 +295,12 @@ class LeaderNavigator:
             # passed (the straight way to the goal is wide enough for the formation): head for the goal
             self.pass_side = 0.0
             self.passed = True
+            self.pass_end = t
             return None
         front = np.abs(self.angles) < np.radians(20.0)
-        if bool(np.any(front & (ranges < cfg.back_distance))):
+        if bool(np.any(front & (ranges < cfg.back_distance))):  # too close: turn on the spot towards the lane
             self.flag = avoidance.FLAG_BACK
-            return 0.0, 0.0
+            return 0.0, self.pass_side * cfg.leader_pass_omega
         cap = cfg.leader_pass_max_heading
         delaying = t - self.pass_since < cfg.leader_pass_delay
         if delaying:  # straight on at half speed while the followers open up
@@ -308,6 +310,15 @@ class LeaderNavigator:
         omega = float(np.clip(cfg.leader_heading_gain * err, -cfg.leader_pass_omega, cfg.leader_pass_omega))
         self.flag = avoidance.FLAG_FRONT if self.lane != 0.0 else FLAG_NS
         v = cfg.v0 * max(0.0, math.cos(err))
+        if occ.size:  # slow down before a cell in L's own way (a tighter turn at the same turn rate)
+            u = np.array([math.cos(pose[2]), math.sin(pose[2])])
+            dd = occ - pose[:2]
+            along = dd @ u
+            lateral = np.abs(dd[:, 0] * u[1] - dd[:, 1] * u[0])
+            mine = (along > 0.0) & (lateral < cfg.leader_pass_body + 0.05)
+            if mine.any():
+                free = float(np.min(along[mine]))
+                v *= float(np.clip((free - cfg.leader_pass_stop) / cfg.leader_pass_slow, 0.2, 1.0))
         if dist_goal < cfg.final_radius:
             v *= float(np.clip((dist_goal - cfg.final_stop) / (cfg.final_radius - cfg.final_stop), 0.0, 1.0))
         return v, omega
@@ -341,7 +352,7 @@ class LeaderNavigator:
             return cfg.v0, -turn if flag == avoidance.FLAG_LEFT else turn
         return cfg.v0, self.side * cfg.leader_omega
 
-    def _seek(self, pose: np.ndarray, goal: np.ndarray | None) -> tuple[float, float]:
+    def _seek(self, pose: np.ndarray, goal: np.ndarray | None, t: float = 0.0) -> tuple[float, float]:
         cfg = self.cfg
         self.flag = FLAG_NF
         if goal is None:
@@ -363,6 +374,8 @@ class LeaderNavigator:
         cap = max(cfg.leader_omega, cfg.leader_pass_omega) if self.passed else cfg.leader_omega
         omega = float(np.clip(cfg.leader_heading_gain * err, -cap, cap))
         v = cfg.v0 * max(0.0, math.cos(err))
+        if self.passed and t - self.pass_end < cfg.leader_settle_time:
+            v *= cfg.leader_settle_speed  # the followers close up after a pass: give them the way to do it
         if dist < cfg.final_radius:
             self.flag = FLAG_FINAL
             v *= float(np.clip((dist - cfg.final_stop) / (cfg.final_radius - cfg.final_stop), 0.0, 1.0))
