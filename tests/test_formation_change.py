@@ -154,7 +154,8 @@ def test_navigators_blocked_in_turn_no_longer_crash_the_episode_on_either_runner
     F1, then F1 is blocked and asks for Line behind F2 (a cycle). It used to end with ConfigError."""
     from formation_env.episode_batch import run_episodes
 
-    pp = {"navigator": {"leader_detect_front": 1.2}, "navigator-leader": {"leader_detect_front": 1.2}}
+    off = {"leader_detect_front": 1.2, "leader_pass": False}  # the reactive leader (no formation pass)
+    pp = {"navigator": off, "navigator-leader": off}
     scenario = "fujimori2018_large_obstacle_random"
     single = run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=8, policy_params=pp)
     batch = run_episodes(scenario, "navigator", [8], leader_policy="navigator-leader", policy_params=pp)[0]

@@ -146,7 +146,7 @@ def test_static_echo_memory_refuses_bad_ages() -> None:
         StaticEchoMemory(horizon=1.0, min_age=1.5, radius=0.075)
 
 
-_SET_A = dict(open_distance=0.3, open_lookahead=3.0, leader_detect_front=1.2, leader_omega=0.1,
+_SET_A = dict(leader_pass=False, open_distance=0.3, open_lookahead=3.0, leader_detect_front=1.2, leader_omega=0.1,
               estimate_turn_rate=0.1, guard_stall_time=2.0, fix_gate_extra=0.15)
 
 
@@ -180,3 +180,37 @@ def test_evaluation_cli_parses_set_values_as_yaml_and_refuses_a_bare_key():
         evaluation.main(["--seeds", "0", "--set", "close_in_line"])
     with pytest.raises(ConfigError, match="no_such_field"):
         evaluation.main(["--seeds", "0", "--set", "no_such_field=1", "--set", "close_in_line=true"])
+
+
+# ---- navrand: the leader's formation pass (leader_map.SonarGrid, LeaderNavigator._pass_step) ----
+def test_sonar_grid_keeps_the_obstacle_and_clears_the_free_part_of_the_arc() -> None:
+    """A wall segment x = 2 m, y in [-1, -0.2]: a sonar at the origin looking at -10 deg reads it; its
+    30 deg arc also covers y > -0.2, which a second sonar looking at +10 deg (reading nothing) and
+    later readings from poses further on see free. The wall's cells stay occupied, the free part does not."""
+    from formation_env.policies.navigator.leader_map import SonarGrid
+
+    grid = SonarGrid((-1.0, 4.0), (-2.0, 2.0), cell=0.05, max_range=3.0, hit_band=0.05)
+    half = math.radians(15.0)
+    for x0 in np.arange(0.0, 1.01, 0.1):  # the robot drives along y = 0 towards the wall
+        for phi in np.radians([-10.0, -30.0, -50.0, -90.0]):  # the Pioneer-2's right half
+            bearings = np.linspace(phi - half, phi + half, 31)
+            hits = []
+            for b in bearings:  # exact range of the nearest wall point in the cone
+                if math.sin(b) < 0.0 and math.cos(b) > 1e-6:
+                    t = (2.0 - x0) / math.cos(b)
+                    y = t * math.sin(b)
+                    if -1.0 <= y <= -0.2:
+                        hits.append(t)
+            grid.update(np.array([x0, 0.0]), float(phi), min(hits) if hits else 5.0, half, 5.0)
+        grid.update(np.array([x0, 0.0]), math.radians(10.0), 5.0, half, 5.0)
+    occ = grid.occupied(2.0)
+    assert len(occ) > 0
+    assert np.all(np.abs(occ[:, 0] - 2.0) < 0.2)  # every occupied cell is at the wall
+    assert np.all(occ[:, 1] < -0.1)  # none in the robot's own strip (the free part of the arc)
+
+
+def test_leader_pass_refuses_bad_parameters() -> None:
+    with pytest.raises(ConfigError, match="leader_pass_trigger"):
+        NavigatorConfig(leader_pass_trigger=0.0)
+    with pytest.raises(ConfigError, match="leader_pass_margin"):
+        NavigatorConfig(leader_pass_margin=-0.1)

@@ -16,7 +16,6 @@ import numpy as np
 
 from formation_env.kinematics import wrap_angle
 from formation_env.policies.navigator import avoidance
-from formation_env.policies.navigator.leader_map import SonarGrid
 from formation_env.policies.navigator.config import (
     A_FLAGS,
     FLAG_FINAL,
@@ -25,6 +24,7 @@ from formation_env.policies.navigator.config import (
     MODE_NAMES,
     NavigatorConfig,
 )
+from formation_env.policies.navigator.leader_map import SonarGrid
 from formation_env.types import SensorPacket
 
 
@@ -291,7 +291,8 @@ class LeaderNavigator:
             if math.isfinite(lane):
                 self.lane = lane
                 break
-        if (self.lane == 0.0 or self._goal_corridor_clear(occ, pose, goal)) and t - self.pass_since >= cfg.leader_pass_delay:
+        clear = self.lane == 0.0 or self._goal_corridor_clear(occ, pose, goal)
+        if clear and t - self.pass_since >= cfg.leader_pass_delay:
             # passed (the straight way to the goal is wide enough for the formation): head for the goal
             self.pass_side = 0.0
             self.passed = True
