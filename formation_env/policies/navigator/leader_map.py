@@ -48,10 +48,17 @@ class SonarGrid:
         if reach <= 0.0:
             return
         ox, oy = float(origin[0]), float(origin[1])
-        i0 = max(0, int((ox - reach - self.x0) / self.cell))
-        i1 = min(self.nx, int((ox + reach - self.x0) / self.cell) + 1)
-        j0 = max(0, int((oy - reach - self.y0) / self.cell))
-        j1 = min(self.ny, int((oy + reach - self.y0) / self.cell) + 1)
+        # bounding box of the cone's sector: its apex, its two edge ends and any axis extreme of the arc inside it
+        angles = [direction - half_cone, direction + half_cone]
+        angles += [k * 0.5 * math.pi for k in range(-4, 5)
+                   if abs((k * 0.5 * math.pi - direction + math.pi) % (2.0 * math.pi) - math.pi) <= half_cone]
+        px = [0.0] + [reach * math.cos(a) for a in angles]
+        py = [0.0] + [reach * math.sin(a) for a in angles]
+        pad = self.cell
+        i0 = max(0, int((ox + min(px) - pad - self.x0) / self.cell))
+        i1 = min(self.nx, int((ox + max(px) + pad - self.x0) / self.cell) + 1)
+        j0 = max(0, int((oy + min(py) - pad - self.y0) / self.cell))
+        j1 = min(self.ny, int((oy + max(py) + pad - self.y0) / self.cell) + 1)
         if i0 >= i1 or j0 >= j1:
             return
         xs = self.x0 + (np.arange(i0, i1) + 0.5) * self.cell - ox
