@@ -214,3 +214,28 @@ def test_leader_pass_refuses_bad_parameters() -> None:
         NavigatorConfig(leader_pass_trigger=0.0)
     with pytest.raises(ConfigError, match="leader_pass_margin"):
         NavigatorConfig(leader_pass_margin=-0.1)
+
+
+_OPEN = dict(open_distance=0.3, open_lookahead=3.0, estimate_turn_rate=0.1)  # the followers' opening (off by default)
+_PASS_WORLDS = (0, 12, 15, 16, 20, 22)  # obstacle left (0, 22) and right (12, 15, 16, 20) of L's path
+
+
+def _random_world(seed: int, **params: object) -> tuple[bool, float]:
+    from formation_env.policies.navigator.evaluation import judge
+
+    pp = dict(_OPEN, **params)
+    res = run_episode("fujimori2018_large_obstacle_random", "navigator", leader_policy="navigator-leader", seed=seed,
+                      policy_params={"navigator": pp, "navigator-leader": pp})
+    return judge(res).success, float(np.max(np.abs(res.log.true_pose[:, 0, 1])))
+
+
+def test_leader_pass_takes_the_opened_formation_past_random_obstacles() -> None:
+    """Six random-family worlds, obstacle on either side of L's path, followers opening (``_OPEN``): with the
+    formation pass (default) at least 4 of 6 succeed and L side-steps by more than its own half width in each;
+    with the reactive leader (``leader_pass`` off) at most 1 of three does (measured: 6/6 with the pass, at most
+    1/6 without; worlds 0-23 with the pass 9/24, see docs "Random family, round 3")."""
+    with_pass = [_random_world(s) for s in _PASS_WORLDS]
+    assert sum(ok for ok, _ in with_pass) >= 4, with_pass
+    assert all(step > 0.3 for _, step in with_pass), with_pass
+    without = [_random_world(s, leader_pass=False) for s in _PASS_WORLDS[::2]]
+    assert sum(ok for ok, _ in without) <= 1, without
