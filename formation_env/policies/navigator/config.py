@@ -277,6 +277,25 @@ class NavigatorConfig:
             only delays N-r (the follower falls 0.3 m further behind).
         static_in_line: True: ``static_echo_age`` also works after Form Change (in Line and N-r), where the
             Line leader is the tracked robot.
+
+    Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
+    width"); ON by default, they leave the packaged world's behaviour as it was (measured) [RECON]:
+        leader_pass: the leader plans a pass of a large obstacle from its own sonar map
+            (``leader_map.SonarGrid``, cells ``leader_map_cell`` [m], occupied at log-odds >=
+            ``leader_map_threshold``) when both front sonars read less than ``leader_pass_trigger`` [m];
+            it pursues a lane (lateral offset in the start-goal frame) whose corridor (the episode's design
+            slots opened by ``open_distance``, + ``leader_pass_body`` [m] + ``leader_pass_margin`` [m]) is
+            free from the formation's depth behind it to ``leader_pass_lookahead`` [m] ahead; holds its
+            heading for ``leader_pass_delay`` [s] first (open_distance / v0), then turns at most
+            ``leader_pass_omega`` [rad/s] towards a point ``leader_pass_pursuit`` [m] ahead on the lane, at most
+            ``leader_pass_max_heading`` [rad] off the line; lanes beyond ``leader_pass_max_lane`` [m] are
+            infeasible (then only L's own corridor is planned); it slows (to 0.2 v0) from
+            ``leader_pass_stop`` + ``leader_pass_slow`` down to ``leader_pass_stop`` [m] of a cell in its own
+            way. After the pass it drives at ``leader_settle_speed`` x v0 for ``leader_settle_time`` [s].
+        final_longitudinal_gain: [1/s] in F-mode a follower's speed is capped at v_l + gain x (its distance
+            behind L along L's estimated heading - d_ref cos gamma_ref): it stops at its slot's distance behind
+            L, not at d_ref. 0 = off.
+        open_close_rate: [m/s] an opened follower closes by at most this rate. 0 = in one step.
     """
 
     # switches
@@ -485,7 +504,7 @@ class NavigatorConfig:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be a finite number >= 0")
-        for name in ("estimate_gain", "speed_gain"):
+        for name in ("estimate_gain", "speed_gain", "leader_settle_speed"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
                 raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be in (0, 1]")
