@@ -374,6 +374,24 @@ class NavigatorConfig:
             design puts that leader when L is at its goal (L's goal + the leader's slot, rotated by the
             estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader
             stops 0.6 m or more short of L's goal, so its follower never braked with it.
+    Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
+    width"); ON by default, they leave the packaged world's behaviour as it was (measured) [RECON]:
+        leader_pass: the leader plans a pass of a large obstacle from its own sonar map
+            (``leader_map.SonarGrid``, cells ``leader_map_cell`` [m], occupied at log-odds >=
+            ``leader_map_threshold``) when both front sonars read less than ``leader_pass_trigger`` [m];
+            it pursues a lane (lateral offset in the start-goal frame) whose corridor (the episode's design
+            slots opened by ``open_distance``, + ``leader_pass_body`` [m] + ``leader_pass_margin`` [m]) is
+            free from the formation's depth behind it to ``leader_pass_lookahead`` [m] ahead; holds its
+            heading for ``leader_pass_delay`` [s] first (open_distance / v0), then turns at most
+            ``leader_pass_omega`` [rad/s] towards a point ``leader_pass_pursuit`` [m] ahead on the lane, at most
+            ``leader_pass_max_heading`` [rad] off the line; lanes beyond ``leader_pass_max_lane`` [m] are
+            infeasible (then only L's own corridor is planned); it slows (to 0.2 v0) from
+            ``leader_pass_stop`` + ``leader_pass_slow`` down to ``leader_pass_stop`` [m] of a cell in its own
+            way. After the pass it drives at ``leader_settle_speed`` x v0 for ``leader_settle_time`` [s].
+        final_longitudinal_gain: [1/s] in F-mode a follower's speed is capped at v_l + gain x (its distance
+            behind L along L's estimated heading - d_ref cos gamma_ref): it stops at its slot's distance behind
+            L, not at d_ref. 0 = off.
+        open_close_rate: [m/s] an opened follower closes by at most this rate. 0 = in one step.
     """
 
     # switches
@@ -501,6 +519,25 @@ class NavigatorConfig:
     chain_reconstruct: bool = False
     chain_stall_time: float = 1.0
     chain_turn_radius: float = 0.5
+    # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
+    leader_pass: bool = True
+    leader_pass_trigger: float = 2.5
+    leader_pass_lookahead: float = 3.0
+    leader_pass_margin: float = 0.2
+    leader_pass_body: float = 0.2
+    leader_pass_omega: float = 0.1
+    leader_pass_delay: float = 3.0
+    leader_pass_max_heading: float = math.radians(60.0)
+    leader_pass_pursuit: float = 1.0
+    leader_pass_max_lane: float = 2.5
+    leader_map_cell: float = 0.05
+    leader_map_threshold: float = 2.0
+    open_close_rate: float = 0.03
+    final_longitudinal_gain: float = 0.5
+    leader_settle_time: float = 20.0
+    leader_pass_stop: float = 0.4
+    leader_pass_slow: float = 1.0
+    leader_settle_speed: float = 0.5
 
     def __post_init__(self) -> None:
         positive = (
@@ -537,6 +574,9 @@ class NavigatorConfig:
             "leader_detect_side",
             "open_lookahead",
             "leader_lookahead",
+            "leader_pass_trigger", "leader_pass_lookahead", "leader_pass_omega", "leader_pass_max_heading",
+            "leader_pass_pursuit", "leader_pass_max_lane", "leader_map_cell",
+            "leader_map_threshold",
             "open_half_angle",
             "back_time",
         )
@@ -545,6 +585,9 @@ class NavigatorConfig:
             "calibration_time",
             "guard_margin",
             "leader_corridor",
+            "leader_pass_margin", "leader_pass_body", "leader_pass_delay", "open_close_rate",
+            "final_longitudinal_gain", "leader_settle_time", "leader_settle_speed",
+            "leader_pass_stop", "leader_pass_slow",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",
@@ -589,7 +632,7 @@ class NavigatorConfig:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be a finite number >= 0")
-        for name in ("estimate_gain", "speed_gain"):
+        for name in ("estimate_gain", "speed_gain", "leader_settle_speed"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
                 raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be in (0, 1]")
