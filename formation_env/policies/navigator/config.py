@@ -370,6 +370,12 @@ class NavigatorConfig:
             its leader 0.55 m away. Rule: 0.5 m, the Line's centre distance less 0.1 m. 0 = off. (The same
             limit on F1's N-r, which has F3 behind it, removed the F1-F3 contacts right after N-r start but
             made F1 arrive later: 5/20 against 10/20 on seeds 0-19; not kept.)
+        chain_calibration_time, chain_calibrate_design: the start calibration of a second-rank follower
+            (F3 / F4): 1 s on its own readings, without the design readings (``calibrate_design``), as
+            before branch navmirror. Measured at the merge: the 4 s design calibration of the first rank
+            (jittered starts) took the packaged world with 3 followers from 10/20 to 1/20 (F1-F3 x10,
+            F3-obstacle x9, seeds 0-19); each part alone did not, both together did. Which of F3's
+            sonars it blinds was not isolated [RECON].
         final_leader_slot: F-mode starts when the leader estimate is within ``final_radius`` of where the
             design puts that leader when L is at its goal (L's goal + the leader's slot, rotated by the
             estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader
@@ -519,6 +525,8 @@ class NavigatorConfig:
     chain_reconstruct: bool = False
     chain_stall_time: float = 1.0
     chain_turn_radius: float = 0.5
+    chain_calibration_time: float = 1.0
+    chain_calibrate_design: bool = False
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
     leader_pass: bool = True
     leader_pass_trigger: float = 2.5
@@ -623,6 +631,7 @@ class NavigatorConfig:
             "line_slot_clearance",
             "chain_stall_time",
             "chain_turn_radius",
+            "chain_calibration_time",
         )
         for name in positive:
             value = getattr(self, name)
