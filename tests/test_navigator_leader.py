@@ -231,10 +231,11 @@ def _random_world(seed: int, **params: object) -> tuple[bool, float]:
 
 def test_leader_pass_takes_the_opened_formation_past_random_obstacles() -> None:
     """Six random-family worlds, obstacle on either side of L's path, followers opening (``_OPEN``): with the
-    formation pass (default) at least 4 of 6 succeed and L side-steps by more than its own half width in each;
+    formation pass (``leader_pass``, off by default since the merge, docs) at least 4 of 6 succeed and L
+    side-steps by more than its own half width in each;
     with the reactive leader (``leader_pass`` off) at most 1 of three does (measured: 6/6 with the pass, at most
     1/6 without; worlds 0-23 with the pass 9/24, see docs "Random family, round 3")."""
-    with_pass = [_random_world(s) for s in _PASS_WORLDS]
+    with_pass = [_random_world(s, leader_pass=True) for s in _PASS_WORLDS]
     assert sum(ok for ok, _ in with_pass) >= 4, with_pass
     assert all(step > 0.3 for _, step in with_pass), with_pass
     without = [_random_world(s, leader_pass=False) for s in _PASS_WORLDS[::2]]

@@ -139,13 +139,14 @@ def _changes(res: Any) -> list[tuple[float, str, str]]:
 
 @pytest.fixture(scope="module")
 def three_followers() -> dict[int, Any]:
-    return {s: _run(scenario_variant(n_followers=3), s) for s in range(6)}
+    return {s: _run(scenario_variant(n_followers=3), s) for s in range(10)}
 
 
 def test_3_followers_line_up_in_a_chain_and_pass(three_followers: dict[int, Any]) -> None:
     """Wedge of 3 (issue 10): F1 lines up behind F2, F3 (blocked on the same side, behind F1) lines up
-    behind its own leader F1; nothing is refused, commands stay finite. Honest floor: measured 10/20 over
-    seeds 0-19 with the navmulti defaults (docs/policies_navigator.md, "3-4 followers")."""
+    behind its own leader F1; nothing is refused, commands stay finite. Honest floor: measured on the merged
+    defaults 11/20 over seeds 0-19 (5/10 on these seeds 0-9) and 10/20 on seeds 20-39 (docs/policies_navigator.md,
+    "3-4 followers"); main before the wedge rules had 2/20."""
     for res in three_followers.values():
         assert len(res.log.agents) == 4
         assert np.all(np.isfinite(res.log.actions))
@@ -154,7 +155,7 @@ def test_3_followers_line_up_in_a_chain_and_pass(three_followers: dict[int, Any]
         assert any(e[1] == "follower_2" and "follower_0" in e[2] for e in fc), fc
         assert not any("refused" in e[2] for e in res.log.events)
     outcomes = [judge(r) for r in three_followers.values()]
-    assert sum(o.success for o in outcomes) >= 2, [o.cause for o in outcomes]
+    assert sum(o.success for o in outcomes) >= 4, [o.cause for o in outcomes]
 
 
 def test_4_followers_line_up_behind_the_tail_without_a_crash() -> None:

@@ -381,7 +381,11 @@ class NavigatorConfig:
             estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader
             stops 0.6 m or more short of L's goal, so its follower never braked with it.
     Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
-    width"); ON by default, they leave the packaged world's behaviour as it was (measured) [RECON]:
+    width") [RECON]. ``final_longitudinal_gain`` and ``open_close_rate`` are on by default; ``leader_pass`` is
+    OFF by default since the merge: with the other branches' start rules it fired in jittered packaged starts
+    (a 5 deg heading puts the ellipse in the front strip) and took them from 47/50 to the L-F2 contacts at 5-7 s
+    of the jittered-start test, and without the opening switches (off: they cost the packaged world) it did
+    not help the random family (merged defaults, worlds 0-99: 4/100 with it, 6/100 without):
         leader_pass: the leader plans a pass of a large obstacle from its own sonar map
             (``leader_map.SonarGrid``, cells ``leader_map_cell`` [m], occupied at log-odds >=
             ``leader_map_threshold``) when both front sonars read less than ``leader_pass_trigger`` [m];
@@ -528,7 +532,7 @@ class NavigatorConfig:
     chain_calibration_time: float = 1.0
     chain_calibrate_design: bool = False
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
-    leader_pass: bool = True
+    leader_pass: bool = False
     leader_pass_trigger: float = 2.5
     leader_pass_lookahead: float = 3.0
     leader_pass_margin: float = 0.2
