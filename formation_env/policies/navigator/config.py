@@ -383,8 +383,8 @@ class NavigatorConfig:
     Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
     width") [RECON]. ``final_longitudinal_gain`` and ``open_close_rate`` are on by default; ``leader_pass`` is
     OFF by default since the merge: with the other branches' start rules it fired in jittered packaged starts
-    (a 5 deg heading puts the ellipse in the front strip) and took them from 47/50 to the L-F2 contacts at 5-7 s
-    of the jittered-start test, and without the opening switches (off: they cost the packaged world) it did
+    (a 5 deg heading puts the ellipse in the front strip): jittered starts, seeds 0-49, 47/50 without it,
+    34/50 with it (L-F2 x13 at 5-7 s), and without the opening switches (off: they cost the packaged world) it did
     not help the random family (merged defaults, worlds 0-99: 4/100 with it, 6/100 without):
         leader_pass: the leader plans a pass of a large obstacle from its own sonar map
             (``leader_map.SonarGrid``, cells ``leader_map_cell`` [m], occupied at log-odds >=
