@@ -5,7 +5,7 @@ the formation changes (stars: Form Change and the N-r request) and the obstacle;
 whether the episode succeeded and, if not, the first failure. Writes ``docs/img/navigator_wedge.png``
 (or ``--out``). Units: m, s.
 
-    MPLBACKEND=Agg PYTHONPATH=$PWD python baselines/navigator_wedge.py --seed 1
+    MPLBACKEND=Agg PYTHONPATH=$PWD python baselines/navigator_wedge.py --seed 2
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def _footprint(ax: object, x: float, y: float, th: float, colour: str, half_l: f
 def main(argv: list[str] | None = None) -> None:
     """Command line: ``--seed N --out PATH``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--out", default="docs/img/navigator_wedge.png")
     args = ap.parse_args(argv)
 
