@@ -153,7 +153,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         )
         self.state.timers.last_fix = float(packet.time)
         self.slots = cfg.slots()
-        if self._root() not in (None, self.original[0]):  # second rank (F3 / F4 of the wedge)
+        if self._second_rank():  # F3 / F4 of the wedge
             self._calibrate_until = float(packet.time) + cfg.chain_calibration_time
             self._design_calibrated = not cfg.chain_calibrate_design  # no design readings unless asked
         self._line_rel = np.zeros(2)

@@ -81,7 +81,7 @@ class FormChangeMixin:
             # only a follower of the formation leader changes shape; F3 / F4 of the wedge keep
             # following their (first-rank) leader, whose Line slot behind a neighbour they would
             # otherwise request too (the env refuses two followers in one slot) [RECON]
-            and (self._root() in (None, self.original[0]) or cfg.chain_form_change)
+            and (not self._second_rank() or cfg.chain_form_change)
         )
 
     def _judge_chain_stall(self) -> bool:
@@ -90,11 +90,15 @@ class FormChangeMixin:
         cfg = self.cfg
         own = self.original[0]
         return (cfg.use_form_change and cfg.chain_form_change and not self.state.form_changed
-                and self.agent in self.slots and own in self.slots and self._root() not in (None, own))
+                and self.agent in self.slots and own in self.slots and self._second_rank())
 
     def _root(self) -> str | None:
         """The formation leader of the design (its slot is the origin)."""
         return next((k for k, xy in self.slots.items() if abs(xy[0]) < 1e-9 and abs(xy[1]) < 1e-9), None)
+
+    def _second_rank(self) -> bool:
+        """Whether my own leader is not the formation leader of the design (F3 / F4 of the wedge)."""
+        return self._root() not in (None, self.original[0])
 
     def _choose_new_leader(self) -> tuple[str, np.ndarray]:
         """Run-time Form Change role (``roles``): new leader and its design position relative to me."""
@@ -109,7 +113,7 @@ class FormChangeMixin:
         slots = self.slots if self.team is None else {a: xy for a, xy in self.slots.items() if a in self.team}
         own = self.original[0]
         self._tail_extra = 0.0
-        if self._root() not in (None, own) and own in slots:  # second rank (chain): Line behind the own leader
+        if self._second_rank() and own in slots:  # second rank (chain): Line behind the own leader
             if cfg.chain_side_of_leader:  # it drives in its leader's track: the way past is that leader's side
                 self._free_side = roles.chain_side(self.agent, own, slots, side)
             return own, np.asarray(slots[own], dtype=np.float64) - np.asarray(slots[self.agent], dtype=np.float64)
@@ -134,7 +138,7 @@ class FormChangeMixin:
         self._undo = (undo_state, copy.deepcopy(self.est), self._line_rel.copy(), self._free_side)
         new_leader, rel = self._choose_new_leader()
         # chain (F3 behind its own leader F1): the same leader, only the references change [RECON]
-        self._chain = new_leader == self.original[0] and self._root() not in (None, new_leader)
+        self._chain = new_leader == self.original[0] and self._second_rank()
         if not (self._chain and cfg.chain_keep_estimate):
             c, s = math.cos(pose[2]), math.sin(pose[2])
             guess = pose[:2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
