@@ -102,9 +102,9 @@ def test_mirrored_world_form_change_role_is_decided_at_run_time(mirrored: dict[i
 
 
 def test_mirrored_world_success_floor(mirrored: dict[int, Any]) -> None:
-    """Honest floor, below the issue's target: measured 33/50 over seeds 0-49 (4/6 on seeds 0-5), was 23/50
-    (2/6); the rest end in L-F2 contacts after F2's reconstruction (docs/policies_navigator.md, "Mirrored
-    world and start jitter")."""
+    """Floor on seeds 0-5: the merged defaults measure 48/50 over seeds 0-49 and 50/50 over 50-99 (branch
+    navmirror alone 33/50, main before it 23/50); the failures left are F1-F2 contacts (docs/policies_navigator.md,
+    Results)."""
     outcomes = [judge(r) for r in mirrored.values()]
     assert not any("obstacle" in o.cause for o in outcomes), [o.cause for o in outcomes]
     assert sum(o.success for o in outcomes) >= 3, [o.cause for o in outcomes]
