@@ -54,6 +54,7 @@ DEFAULTS: dict[str, Any] = {
     "algo_kwargs": {},
     "policy_features": "none",
     "target_reward": {"weight": 0.0, "scale": 0.1},
+    "formation_bonus": {"weight": 0.0, "tolerance": PAIR_TOLERANCE, "span": 1.0},
     "lr_schedule": "constant",
     "frame_stack": 1,
     "init_model": None,
@@ -65,7 +66,7 @@ DEFAULTS: dict[str, Any] = {
 VIEWS = ("native", "supersuit", "follower")
 ALGOS = ("ppo", "sac")
 EVAL_KEYS = ("every_steps", "overrides", "seeds", "select", "test_seeds", "worlds")
-SELECT = ("mde", "success")
+SELECT = ("mde", "success", "formation_success")
 FORMATION_TOLERANCE = PAIR_TOLERANCE  # [m] final |distance - nominal| of every pair for ``formation_success``
 
 
@@ -125,6 +126,20 @@ def _check_target_reward(cfg: Mapping[str, Any]) -> None:
         raise ConfigError(f"config.target_reward needs view 'native', got view {cfg['view']!r}")
 
 
+def _check_formation_bonus(cfg: Mapping[str, Any]) -> None:
+    fb = cfg["formation_bonus"]
+    bad = sorted(set(fb) - {"weight", "tolerance", "span"})
+    if bad:
+        raise ConfigError(f"unknown config.formation_bonus key(s) {bad}; valid: ['span', 'tolerance', 'weight']")
+    for key, rule, ok in (("weight", ">= 0", lambda v: v >= 0), ("tolerance", ">= 0 [m]", lambda v: v >= 0),
+                          ("span", "> 0 [m]", lambda v: v > 0)):
+        v = fb[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not ok(v):
+            raise ConfigError(f"config.formation_bonus.{key} must be a finite number {rule}, got {v!r}")
+    if fb["weight"] > 0 and cfg["view"] != "native":
+        raise ConfigError(f"config.formation_bonus needs view 'native', got view {cfg['view']!r}")
+
+
 def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[str, Any]:
     """Read and validate a training config (a YAML path or a mapping) merged over :data:`DEFAULTS`.
 
@@ -167,6 +182,7 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
         )
     _check_eval(cfg)
     _check_target_reward(cfg)
+    _check_formation_bonus(cfg)
     init = cfg["init_model"]
     if init is not None and (not isinstance(init, str) or not (ROOT / init).is_file() and not Path(init).is_file()):
         raise ConfigError(f"config.init_model must be null or the path of a saved model file, got {init!r}")
@@ -343,12 +359,18 @@ def selection_key(record: Mapping[str, Any], select: str) -> tuple[float, ...]:
     """The key a checkpoint's validation record is ranked by (smaller is better).
 
     ``mde``: the validation MDE [mm]; ``success``: the higher validation success rate first, then the
-    lower MDE (for tasks where the early collisions of a poor policy make its MDE look low).
+    lower MDE (for tasks where the early collisions of a poor policy make its MDE look low);
+    ``formation_success``: the higher rate of the navigator's criterion (success and every final pair
+    within ``FORMATION_TOLERANCE``) first, then the higher success rate, then the lower MDE.
     """
     if select not in SELECT:
         raise ConfigError(f"eval.select must be one of {list(SELECT)}, got {select!r}")
     mde = float(record["mde_mm"])
-    return (mde,) if select == "mde" else (-float(record["success"]), mde)
+    if select == "mde":
+        return (mde,)
+    if select == "success":
+        return (-float(record["success"]), mde)
+    return (-float(record["formation_success"]), -float(record["success"]), mde)
 
 
 def run_model_episode(

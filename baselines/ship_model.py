@@ -50,7 +50,8 @@ def ship(run_root: str | Path, name: str, out: str | Path) -> dict[str, Any]:
         s = summaries[p]
         if s.get("best_mde_mm") is None:
             return (float("inf"), float("inf"))
-        return selection_key({"mde_mm": s["best_mde_mm"], "success": s.get("best_success") or 0.0}, select)
+        return selection_key({"mde_mm": s["best_mde_mm"], "success": s.get("best_success") or 0.0,
+                              "formation_success": s.get("best_formation_success") or 0.0}, select)
 
     best = min(seeds, key=rank)
     s = summaries[best]
@@ -61,8 +62,14 @@ def ship(run_root: str | Path, name: str, out: str | Path) -> dict[str, Any]:
     meta = {
         "model": f"{name}.zip",
         "source": str(best / "best_model.zip"),
-        "chosen_by": "lowest validation MDE (eval.seeds) over the training seeds" if select == "mde"
-        else "highest validation success rate, then lowest validation MDE (eval.seeds), over the training seeds",
+        "chosen_by": {
+            "mde": "lowest validation MDE (eval.seeds) over the training seeds",
+            "success": "highest validation success rate, then lowest validation MDE (eval.seeds), "
+                       "over the training seeds",
+            "formation_success": "highest validation rate of the navigator's criterion (success with every final "
+                                 "pair within 0.2 m), then success, then lowest validation MDE (eval.seeds), "
+                                 "over the training seeds",
+        }[select],
         "commit": s.get("commit"),
         "versions": s.get("versions"),
         "seed": s["seed"],
@@ -73,6 +80,7 @@ def ship(run_root: str | Path, name: str, out: str | Path) -> dict[str, Any]:
         "stopped_by_budget": s.get("stopped_by_budget"),
         "best_validation_mde_mm": s.get("best_mde_mm"),
         "best_validation_success": s.get("best_success"),
+        "best_validation_formation_success": s.get("best_formation_success"),
         "validation_mde_mm_by_seed": {int(summaries[p]["seed"]): summaries[p].get("best_mde_mm") for p in seeds},
         "vecnormalize": "reward only (norm_obs false): not needed to run the policy" if cfg.get("normalize_reward")
         else None,

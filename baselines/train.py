@@ -37,13 +37,16 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
                     computed from the observation's leader and reference blocks)
 ``frame_stack``     n >= 1: the policy sees its last n observations, concatenated (SB3's
                     ``VecFrameStack`` in training, :class:`rl_common.FrameStackModel` in evaluations)
+``formation_bonus`` ``{weight, tolerance, span}``: a terminal reward for ending a successful episode
+                    in formation (``baselines/formation_bonus.py``; training only, ``native`` view)
 ``init_model``      null, or a saved model (path; relative paths from the repository root) whose
                     policy weights start the training (a warm start; the optimiser and the
                     exploration noise ``log_std`` start fresh, from ``policy_kwargs.log_std_init``)
 ``eval``            ``every_steps``, ``seeds`` (held out), ``overrides`` (evaluation-only scenario
                     overrides, e.g. the real task when training on a variant), ``select``
                     (``best_model.zip`` = lowest validation MDE, ``mde``, or highest validation
-                    success then lowest MDE, ``success``)
+                    success then lowest MDE, ``success``, or highest validation rate of the
+                    navigator's criterion, then success, then MDE, ``formation_success``)
 ``checkpoint_every`` steps between checkpoints (0: none)
 ``wall_budget_s``   stop training (and save) after this many seconds (0: no limit)
 ``stop_after_steps`` stop (and save) at this many steps while the schedules still use
@@ -153,6 +156,11 @@ def build_train_env(cfg: Mapping[str, Any], seed: int) -> Any:
         dt = float(load_scenario(scenario, **ov).dt)
         env = target_reward_wrapper(env, float(cfg["target_reward"]["weight"]), float(cfg["target_reward"]["scale"]),
                                     dt, feats)
+    if cfg["formation_bonus"]["weight"] > 0:
+        from formation_bonus import formation_bonus_wrapper
+
+        fb = cfg["formation_bonus"]
+        env = formation_bonus_wrapper(env, float(fb["weight"]), float(fb["tolerance"]), float(fb["span"]))
     if cfg["frame_stack"] > 1:  # evaluations stack the same way (rl_common.FrameStackModel)
         env = VecFrameStack(env, n_stack=int(cfg["frame_stack"]))
     if cfg["check_nan"]:
@@ -218,6 +226,7 @@ def _eval_callback_class() -> type:
             self.best = float("inf")  # validation MDE [mm] of the kept (best) model
             self.best_key: tuple[float, ...] | None = None  # its rl_common.selection_key
             self.best_success: float | None = None
+            self.best_formation_success: float | None = None
             self.t0 = time.perf_counter()
             self.eval_time = 0.0
             self.eval_cpu = 0.0  # process CPU time [s] spent in evaluations
@@ -264,10 +273,10 @@ def _eval_callback_class() -> type:
             rec = {
                 "timesteps": int(self.num_timesteps),
                 "wall_s": round(time.perf_counter() - self.t0, 2),
-                **{k: s[k] for k in ("mde_mm", "max_mm", "collisions", "success", "return")},
+                **{k: s[k] for k in ("mde_mm", "max_mm", "collisions", "success", "formation_success", "return")},
             }
             self.history.append(rec)
-            for k in ("mde_mm", "max_mm", "collisions", "success", "return"):
+            for k in ("mde_mm", "max_mm", "collisions", "success", "formation_success", "return"):
                 self.logger.record(f"eval/{k}", rec[k])
             self.logger.dump(self.num_timesteps)
             with atomic_path(self.out / "eval_curve.csv") as tmp, tmp.open("w", newline="") as fh:
@@ -277,6 +286,7 @@ def _eval_callback_class() -> type:
             key = selection_key(rec, self.cfg["eval"]["select"])
             if self.best_key is None or key < self.best_key:
                 self.best, self.best_key, self.best_success = rec["mde_mm"], key, rec["success"]
+                self.best_formation_success = rec["formation_success"]
                 with atomic_path(self.out / "best_model.zip") as tmp:
                     self.model.save(tmp)
             return rec
@@ -391,6 +401,7 @@ def train(
         "final_eval": final,
         "best_mde_mm": evaluator.best if evaluator.history else None,
         "best_success": evaluator.best_success,
+        "best_formation_success": evaluator.best_formation_success,
         "select": cfg["eval"]["select"],
     }
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))

@@ -83,7 +83,8 @@ def episode_summary(params: WorldParams, state: WorldState, world: int = 0) -> d
     ``mde_matrix`` / ``mde_sq_matrix`` / ``max_matrix`` (symmetric, lists), ``collisions``,
     ``robot_collisions``, ``obstacle_collisions``, ``min_clearance`` (m), ``goal_reached``,
     ``time_to_goal`` (s or None), ``episode_time`` (s), ``steps``, ``formation_refusals`` (formation-change
-    requests the env refused: leader cycle or coinciding slots, see ``formation_change``).
+    requests the env refused: leader cycle or coinciding slots, see ``formation_change``),
+    ``final_pair_error`` (largest |Delta l_ij| over the pairs at the last step, m).
     """
     n = params.n_robots
     mask = pair_mask(n)
@@ -111,4 +112,5 @@ def episode_summary(params: WorldParams, state: WorldState, world: int = 0) -> d
         "episode_time": float(state.step[world] * params.dt),
         "steps": int(state.step[world]),
         "formation_refusals": int(state.formation_refusals[world]),
+        "final_pair_error": float(np.abs(state.pair_error[world][mask]).max()) if n > 1 else 0.0,
     }
