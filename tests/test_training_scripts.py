@@ -301,7 +301,9 @@ def test_frame_stack_and_select_options_are_validated():
         train.load_config({"frame_stack": 0})
     with pytest.raises(ConfigError, match=r"config.frame_stack must be an integer >= 1, got 'four'"):
         train.load_config({"frame_stack": "four"})
-    with pytest.raises(ConfigError, match=r"config.eval.select must be one of \['mde', 'success'\], got 'return'"):
+    with pytest.raises(ConfigError,
+                       match=r"config.eval.select must be one of "
+                             r"\['mde', 'success', 'formation_success'\], got 'return'"):
         train.load_config({"eval": {"select": "return"}})
     with pytest.raises(ConfigError, match=r"frame_stack must be an integer >= 1, got 0"):
         rl_common.run_model_episode(object(), LISSAJOUS, 0, "followers", frame_stack=0, max_cycles=2)
