@@ -171,6 +171,17 @@ def test_shipped_model_has_its_provenance(name):
     assert rl_common.load_config(meta["config"])["eval"] == cfg["eval"]
 
 
+def test_stage3_configs_start_from_the_kept_stage2_model():
+    """The stage-3 runs warm-start from fujimori_ppo_stage2.zip, which keeps its provenance (stage 2's run)."""
+    meta = json.loads((MODELS / "fujimori_ppo_stage2.json").read_text())
+    assert meta["model"] == "fujimori_ppo_stage2.zip" and (MODELS / meta["model"]).is_file()
+    assert meta["config"]["name"] == "fujimori_ppo" and meta["commit"] and meta["versions"]["stable_baselines3"]
+    for name in ("fujimori_ppo_stage3", "fujimori_ppo_stage3_r6"):
+        cfg = rl_common.load_config(BASELINES / "configs" / f"{name}.yaml")
+        assert rl_common.init_model_path(cfg).resolve() == (MODELS / meta["model"]).resolve()
+        assert cfg["formation_bonus"]["weight"] > 0 and cfg["eval"]["select"] == "formation_success"
+
+
 def test_evaluate_cli_on_the_shipped_fujimori_model(tmp_path):
     """The shipped Fujimori model runs from its config (warm-start and selection keys included) on short episodes."""
     code = evaluate.main(["--config", str(FUJI_CFG), "--model", f"PPO={MODELS / 'fujimori_ppo.zip'}",
