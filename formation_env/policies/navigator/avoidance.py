@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_env.kernels import navigator_sonar as _k
+from formation_env.policies.navigator import fastpath
 from formation_env.policies.navigator.config import (
     FLAG_BACK,
     FLAG_FRONT,
@@ -24,6 +26,12 @@ from formation_env.policies.navigator.config import (
 )
 
 _FRONT_HALF_ANGLE = {7: np.radians(20.0), 8: np.radians(35.0)}  # P1: 0, +-15 deg; P2: +-10, +-30 deg
+
+
+def _reference():  # noqa: ANN202 - the reference module, imported on first use (it imports this one)
+    from formation_env.policies.navigator import reference
+
+    return reference
 
 
 @dataclass(frozen=True)
@@ -83,13 +91,19 @@ def detect_obstacles(
     than the predicted leader range for that sonar (``leader_ranges``, raw-reading units) by more
     than ``gate``: then it sees something in front of the leader.
     """
+    if fastpath.REFERENCE:
+        return _reference().detect_obstacles(ranges, thresholds, tracking, leader_ranges, gate)
     ranges = np.asarray(ranges, dtype=np.float64)
-    hit = ranges < thresholds
-    if tracking is not None:
-        tracking = np.asarray(tracking, dtype=bool)
-        closer = np.zeros_like(hit) if leader_ranges is None else ranges < (np.asarray(leader_ranges) - gate)
-        hit = np.where(tracking, hit & closer, hit)
-    return hit
+    thr = np.asarray(thresholds, dtype=np.float64)
+    if thr.shape != ranges.shape:
+        thr = np.broadcast_to(thr, ranges.shape)
+    out = np.empty(ranges.size, dtype=bool)
+    has_tracking = tracking is not None
+    has_leader = leader_ranges is not None
+    _k.detect_kernel(ranges, thr, np.asarray(tracking, dtype=bool) if has_tracking else out,
+                     has_tracking, np.asarray(leader_ranges, dtype=np.float64) if has_leader else ranges,
+                     has_leader, float(gate), out)
+    return out
 
 
 def classify(
@@ -100,25 +114,16 @@ def classify(
     Back when a front sonar reads below ``back_distance``; otherwise the set of groups with a
     detection picks Front, Left, Right, Front-Left, Front-Right, Left-Right or Left-Front-Right.
     """
-    detected = np.asarray(detected, dtype=bool)
-    if not detected.any():
-        return None
-    ranges = np.asarray(ranges, dtype=np.float64)
-    if np.any(detected & groups.front & (ranges < back_distance)):
-        return FLAG_BACK
-    left = bool(np.any(detected & groups.left))
-    front = bool(np.any(detected & groups.front))
-    right = bool(np.any(detected & groups.right))
-    table = {
-        (False, True, False): FLAG_FRONT,
-        (True, False, False): FLAG_LEFT,
-        (False, False, True): FLAG_RIGHT,
-        (True, True, False): FLAG_FRONT_LEFT,
-        (False, True, True): FLAG_FRONT_RIGHT,
-        (True, True, True): FLAG_LEFT_FRONT_RIGHT,
-        (True, False, True): FLAG_LEFT_RIGHT,
-    }
-    return table[(left, front, right)]
+    if fastpath.REFERENCE:
+        return _reference().classify(detected, groups, ranges, back_distance)
+    code = _k.classify_kernel(np.asarray(detected, dtype=bool), groups.left, groups.front, groups.right,
+                              np.asarray(ranges, dtype=np.float64), float(back_distance))
+    return None if code < 0 else _CLASSES[code]
+
+
+# detecting groups (4 left + 2 front + 1 right, 8 = Back) -> sub-mode flag of Table II
+_CLASSES = {2: FLAG_FRONT, 4: FLAG_LEFT, 1: FLAG_RIGHT, 6: FLAG_FRONT_LEFT, 3: FLAG_FRONT_RIGHT,
+            7: FLAG_LEFT_FRONT_RIGHT, 5: FLAG_LEFT_RIGHT, 8: FLAG_BACK}
 
 
 def avoidance_command(

@@ -13,6 +13,15 @@ from collections import deque
 
 import numpy as np
 
+from formation_env.kernels import navigator_sonar as _k
+from formation_env.policies.navigator import fastpath
+
+
+def _reference():  # noqa: ANN202 - the reference module, imported on first use
+    from formation_env.policies.navigator import reference
+
+    return reference
+
 
 def echo_points(pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray, angles: np.ndarray,
                 positions: np.ndarray, range_max: float) -> np.ndarray:
@@ -23,16 +32,14 @@ def echo_points(pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray, angles:
         angles: (S,) mounting angles [rad]; positions: (S, 2) transducer positions [m];
         range_max: readings at or beyond this are "nothing seen" [m].
     """
-    ranges = np.asarray(ranges, dtype=np.float64)
-    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-    c, s = float(np.cos(pose[2])), float(np.sin(pose[2]))
-    tx = pose[0] + c * positions[:, 0] - s * positions[:, 1]
-    ty = pose[1] + s * positions[:, 0] + c * positions[:, 1]
-    ang = pose[2] + np.asarray(angles, dtype=np.float64)
-    ok = np.asarray(fired, dtype=bool) & np.isfinite(ranges) & (ranges < range_max)
-    pts = np.stack([tx + ranges * np.cos(ang), ty + ranges * np.sin(ang)], axis=1)
-    pts[~ok] = np.nan
-    return pts
+    if fastpath.REFERENCE:
+        return _reference().echo_points(pose, ranges, fired, angles, positions, range_max)
+    angles = np.asarray(angles, dtype=np.float64)
+    out = np.empty((angles.size, 2))
+    _k.echo_points_kernel(float(pose[0]), float(pose[1]), float(pose[2]), np.asarray(ranges, dtype=np.float64),
+                          np.asarray(fired, dtype=bool), angles,
+                          np.asarray(positions, dtype=np.float64).reshape(-1, 2), float(range_max), out)
+    return out
 
 
 class StaticEchoMemory:
@@ -60,17 +67,15 @@ class StaticEchoMemory:
 
     def update(self, t: float, points: np.ndarray) -> np.ndarray:
         """Store this step's echo points and return the (S,) bool mask of those that are static."""
+        if fastpath.REFERENCE:
+            return _reference().StaticEchoMemory.update(self, t, points)
         points = np.asarray(points, dtype=np.float64)
         while self._store and t - self._store[0][0] > self.horizon:
             self._store.popleft()
         old = [p for (ts, p) in self._store if t - ts >= self.min_age]
         static = np.zeros(points.shape[0], dtype=bool)
-        valid = np.isfinite(points[:, 0])
-        if old and valid.any():
-            ref = np.concatenate(old, axis=0)
-            ref = ref[np.isfinite(ref[:, 0])]
-            if ref.size:
-                d2 = ((points[valid, None, :] - ref[None, :, :]) ** 2).sum(axis=2)
-                static[valid] = d2.min(axis=1) <= self.radius**2
+        if old:
+            ref = old[0] if len(old) == 1 else np.concatenate(old, axis=0)
+            _k.static_match_kernel(points, ref, ref.shape[0], self.radius**2, static)
         self._store.append((float(t), points.copy()))
         return static

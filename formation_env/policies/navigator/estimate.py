@@ -10,11 +10,20 @@ Units: m, rad, s.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
 
+from formation_env.kernels import navigator_sonar as _k
 from formation_env.kinematics import wrap_angle
+from formation_env.policies.navigator import fastpath
+
+
+def _reference_estimate():  # noqa: ANN202 - the reference class, imported on first use (it imports this module)
+    from formation_env.policies.navigator.reference import LeaderEstimate as Reference
+
+    return Reference
 
 
 def move_prediction(x: float, y: float, theta: float, v0: float, ts: float) -> tuple[float, float, float]:
@@ -66,9 +75,12 @@ class LeaderEstimate:
 
     def propagate(self) -> None:
         """N-f prediction between fixes: constant velocity (speed, theta) for one sample."""
-        self.position = self.position + self.speed * self.ts * np.array(
-            [np.cos(self.theta), np.sin(self.theta)]
-        )
+        if fastpath.REFERENCE:
+            return _reference_estimate().propagate(self)
+        step = self.speed * self.ts
+        p = self.position
+        self.position = np.array([p[0] + step * math.cos(self.theta), p[1] + step * math.sin(self.theta)])
+        return None
 
     def move_predict(self) -> None:
         """Move Prediction, Eq. 6 (speed v0, heading held); also keeps the history continuous."""
@@ -86,33 +98,36 @@ class LeaderEstimate:
         dominated by the first fixes' quantisation error); the heading then moves towards the
         windowed displacement direction by at most ``max_turn_rate * Ts`` per sample.
         """
+        if fastpath.REFERENCE:
+            return _reference_estimate().correct(self, fix, gain)
         if fix is not None:
-            self.position = self.position + gain * (np.asarray(fix, dtype=np.float64) - self.position)
+            p = self.position
+            self.position = np.array([p[0] + gain * (float(fix[0]) - p[0]), p[1] + gain * (float(fix[1]) - p[1])])
         self._history.append(self.position.copy())
         if len(self._history) <= self.window:
-            return
+            return None
         span = len(self._history) - 1
-        disp = self.position - self._history[0]
-        dist = float(np.hypot(disp[0], disp[1]))
-        if dist >= self.min_travel * self.v0 * span * self.ts:
-            heading = float(np.arctan2(disp[1], disp[0]))
-            step = self.speed_gain * float(wrap_angle(heading - self.theta))
-            limit = self.max_turn_rate * self.ts
-            self.theta = float(wrap_angle(self.theta + float(np.clip(step, -limit, limit))))
+        old = self._history[0]
+        self.theta, dx, dy = _k.estimate_correct_kernel(
+            float(self.position[0]), float(self.position[1]), float(old[0]), float(old[1]), float(self.theta), span,
+            self.min_travel, self.v0, self.ts, self.speed_gain, self.max_turn_rate)
         self._headings.append(self.theta)
         if len(self._headings) > self.window:
-            self.rate = float(wrap_angle(self.theta - self._headings[0])) / ((len(self._headings) - 1) * self.ts)
+            self.rate = fastpath.wrap(self.theta - self._headings[0]) / ((len(self._headings) - 1) * self.ts)
         # speed along the estimated heading (the magnitude would be biased upwards by fix noise)
-        along = float(disp[0] * np.cos(self.theta) + disp[1] * np.sin(self.theta))
+        along = dx * math.cos(self.theta) + dy * math.sin(self.theta)
         sample = min(max(0.0, along) / (span * self.ts), self.v_cap)
         self.speed += self.speed_gain * (sample - self.speed)
+        return None
 
     def predicted_heading(self, lead: float) -> float:
         """The heading [rad] extrapolated ``lead`` [s] ahead at the windowed turn rate (bounded by
         ``max_turn_rate``): the windowed displacement and the low-pass make the estimate lag the leader
         by about (window / 2) Ts + Ts / speed_gain; a leader that turns is ahead by rate x lag."""
-        rate = float(np.clip(self.rate, -self.max_turn_rate, self.max_turn_rate))
-        return float(wrap_angle(self.theta + rate * lead))
+        if fastpath.REFERENCE:
+            return _reference_estimate().predicted_heading(self, lead)
+        rate = min(max(self.rate, -self.max_turn_rate), self.max_turn_rate)
+        return fastpath.wrap(self.theta + rate * lead)
 
     def reassign(self, position: np.ndarray, theta: float, speed: float | None = None) -> None:
         """Replace the estimate (Form Change / Eq. 9); the history restarts at the new point."""

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from formation_env.kinematics import wrap_angle
+from formation_env.policies.navigator import fastpath
 
 
 def smi_command(
@@ -47,11 +47,17 @@ def smi_command(
         min_cos: floor of |cos(gamma)|.
         d_min: floor of d in the 1/d term [m].
     """
-    beta = float(wrap_angle(theta_leader - theta_follower - gamma))
+    if fastpath.REFERENCE:
+        from formation_env.policies.navigator import reference
+
+        return reference.smi_command(d, gamma, d_ref, gamma_ref, v_leader, theta_leader, theta_follower, k_d, k_gamma,
+                                     min_cos, d_min)
+    wrap = fastpath.wrap
+    beta = wrap(theta_leader - theta_follower - gamma)
     c = math.cos(gamma)
     if abs(c) < min_cos:
         c = math.copysign(min_cos, c if c != 0.0 else 1.0)
     v = (v_leader * math.cos(beta) - k_d * (d_ref - d)) / c
-    e_gamma = float(wrap_angle(gamma_ref - gamma))
+    e_gamma = wrap(gamma_ref - gamma)
     omega = (v_leader * math.sin(beta) + v * math.sin(gamma)) / max(d, d_min) - k_gamma * e_gamma
     return v, omega

@@ -12,9 +12,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_env.errors import ConfigError
+from formation_env.kernels import navigator_sonar as _k
+from formation_env.policies.navigator import fastpath
+
+_F64 = np.dtype(np.float64)
+
+
+def _reference():  # noqa: ANN202 - the reference module, imported on first use (it imports this one)
+    from formation_env.policies.navigator import reference
+
+    return reference
+
+
+def _plain(a: object) -> bool:
+    """``a`` is a 1-D float64 ndarray (the fast path takes it as it is)."""
+    return type(a) is np.ndarray and a.dtype == _F64 and a.ndim == 1
 
 
 def _check_angles(angles: np.ndarray) -> np.ndarray:
+    if _plain(angles) and angles.size and _k.strictly_decreasing(angles):
+        return angles  # type: ignore[return-value]
     angles = np.asarray(angles, dtype=np.float64)
     if angles.ndim != 1 or angles.size == 0:
         raise ConfigError(f"sonar_angles: expected a non-empty 1-D array, got shape {angles.shape}")
@@ -41,10 +58,14 @@ def centre_ranges(
         positions: (S, 2) transducer positions in the body frame [m].
         echo_depth: echo point to target centre [m].
     """
+    if fastpath.REFERENCE:
+        return _reference().centre_ranges(ranges, angles, positions, echo_depth)
     angles = np.asarray(angles, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-    along = positions[:, 0] * np.cos(angles) + positions[:, 1] * np.sin(angles)
-    return np.asarray(ranges, dtype=np.float64) + along + echo_depth
+    ranges = np.asarray(ranges, dtype=np.float64)
+    out = np.empty(angles.size)
+    _k.centre_ranges_kernel(ranges, angles, positions, float(echo_depth), out)
+    return out
 
 
 @dataclass(frozen=True)
@@ -71,14 +92,16 @@ def eq3_weights(
     w_i = base_i if sonar i is in n_l..n_u, fired this step, and (when a prediction is given) its
     range is within ``gate`` of ``predicted_distance``; otherwise 0.
     """
+    if fastpath.REFERENCE:
+        return _reference().eq3_weights(ranges, fired, n_l, n_u, predicted_distance, gate, base_weights)
     ranges = np.asarray(ranges, dtype=np.float64)
     fired = np.asarray(fired, dtype=bool)
-    index = np.arange(ranges.size)
-    mask = (index >= n_l) & (index <= n_u) & fired & np.isfinite(ranges)
-    if predicted_distance is not None:
-        mask &= np.abs(ranges - predicted_distance) <= gate
     base = np.ones(ranges.size) if base_weights is None else np.asarray(base_weights, dtype=np.float64)
-    return np.where(mask, base, 0.0)
+    out = np.empty(ranges.size)
+    use_gate = predicted_distance is not None
+    _k.eq3_weights_kernel(ranges, fired, int(n_l), int(n_u), float(predicted_distance) if use_gate else 0.0,
+                          use_gate, float(gate), base, out)
+    return out
 
 
 def measure_leader(ranges: np.ndarray, angles: np.ndarray, weights: np.ndarray) -> LeaderMeasurement | None:
@@ -92,13 +115,14 @@ def measure_leader(ranges: np.ndarray, angles: np.ndarray, weights: np.ndarray) 
     Returns:
         The measurement, or ``None`` when every weight is zero (leader not seen this step).
     """
+    if fastpath.REFERENCE:
+        return _reference().measure_leader(ranges, angles, weights)
     weights = np.asarray(weights, dtype=np.float64)
-    total = float(weights.sum())
+    total, d, g, count = _k.weighted_means_kernel(weights, np.asarray(ranges, dtype=np.float64),
+                                                  np.asarray(angles, dtype=np.float64))
     if total <= 0.0:
         return None
-    d = float(np.dot(weights, ranges) / total)
-    g = float(np.dot(weights, angles) / total)
-    return LeaderMeasurement(distance=d, bearing=g, weights=weights, count=int(np.count_nonzero(weights)))
+    return LeaderMeasurement(distance=d, bearing=g, weights=weights, count=count)
 
 
 def assign_sonars(angles: np.ndarray, bearing: float, half_width: float) -> tuple[int, int]:
@@ -107,13 +131,10 @@ def assign_sonars(angles: np.ndarray, bearing: float, half_width: float) -> tupl
     The set is every sonar with |phi_i - bearing| <= ``half_width``; when none qualifies, the
     single nearest sonar. Returns (n_l, n_u).
     """
+    if fastpath.REFERENCE:
+        return _reference().assign_sonars(angles, bearing, half_width)
     angles = _check_angles(angles)
-    err = np.abs(np.angle(np.exp(1j * (angles - bearing))))
-    inside = np.flatnonzero(err <= half_width)
-    if inside.size == 0:
-        nearest = int(np.argmin(err))
-        return nearest, nearest
-    return int(inside.min()), int(inside.max())
+    return _k.assign_kernel(angles, float(bearing), float(half_width))
 
 
 def prediction_shift(delta_theta: float, angles: np.ndarray) -> int:
@@ -200,26 +221,20 @@ def visibility_bearing(
     Returns:
         (bearing [rad], (S,) bool mask of the run) or ``None`` if no candidate sees the leader.
     """
+    if fastpath.REFERENCE:
+        return _reference().visibility_bearing(centre, angles, candidates, predicted_distance, gate, half_visibility,
+                                               predicted_bearing, clear_gate)
     angles = _check_angles(angles)
     centre = np.asarray(centre, dtype=np.float64)
-    count = angles.size
-    seen = np.asarray(candidates, dtype=bool) & (np.abs(centre - predicted_distance) <= gate)
-    if not seen.any():
+    i_a, i_b, bearing = _k.visibility_kernel(centre, angles, np.asarray(candidates, dtype=bool),
+                                             float(predicted_distance), float(gate), float(half_visibility),
+                                             float(predicted_bearing),
+                                             float(gate if clear_gate is None else clear_gate))
+    if i_a < 0:
         return None
-    idx = np.flatnonzero(seen)
-    runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-    best = min(runs, key=lambda r: float(np.min(np.abs(angles[r] - predicted_bearing))))
-    i_a, i_b = int(best[0]), int(best[-1])
-    lower = angles[i_a] - half_visibility
-    upper = angles[i_b] + half_visibility
-    clear = centre > predicted_distance + (gate if clear_gate is None else clear_gate)
-    if i_b + 1 < count and clear[i_b + 1]:
-        lower = max(lower, angles[i_b + 1] + half_visibility)
-    if i_a - 1 >= 0 and clear[i_a - 1]:
-        upper = min(upper, angles[i_a - 1] - half_visibility)
-    run = np.zeros(count, dtype=bool)
+    run = np.zeros(angles.size, dtype=bool)
     run[i_a:i_b + 1] = True
-    return 0.5 * (lower + upper), run
+    return bearing, run
 
 
 def predicted_readings(
@@ -242,14 +257,11 @@ def predicted_readings(
         angles: (S,) mounting angles [rad]; positions: (S, 2) transducer positions [m].
         half_cone: half the cone width [rad]; body_radius: effective radius of the robot [m].
     """
+    if fastpath.REFERENCE:
+        return _reference().predicted_readings(distance, bearing, angles, positions, half_cone, body_radius)
     angles = np.asarray(angles, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-    cx = distance * np.cos(bearing) - positions[:, 0]
-    cy = distance * np.sin(bearing) - positions[:, 1]
-    dist = np.hypot(cx, cy)
-    off = np.abs(np.angle(np.exp(1j * (np.arctan2(cy, cx) - angles))))
-    delta = np.maximum(off - half_cone, 0.0)
-    lateral = dist * np.sin(np.minimum(delta, np.pi / 2))
-    inside = (lateral < body_radius) & (delta < np.pi / 2)
-    chord = np.sqrt(np.maximum(body_radius**2 - lateral**2, 0.0))
-    return np.where(inside, np.maximum(dist * np.cos(np.minimum(delta, np.pi / 2)) - chord, 0.0), np.inf)
+    out = np.empty(angles.size)
+    _k.predicted_readings_kernel(float(distance), float(bearing), angles, positions, float(half_cone),
+                                 float(body_radius), out)
+    return out
