@@ -29,6 +29,8 @@ __all__ = [
     "echo_points_kernel",
     "static_match_kernel",
     "estimate_correct_kernel",
+    "detect_kernel",
+    "classify_kernel",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -162,11 +164,14 @@ def visibility_kernel(centre: np.ndarray, angles: np.ndarray, candidates: np.nda
 
 @jit
 def predicted_readings_kernel(distance: float, bearing: float, angles: np.ndarray, positions: np.ndarray,
-                              half_cone: float, body_radius: float, out: np.ndarray) -> None:
-    """Raw reading [m] per sonar of a disc of ``body_radius`` at (distance, bearing); inf where none."""
+                              half_cone: float, body_radius: float, r2: float, out: np.ndarray) -> None:
+    """Raw reading [m] per sonar of a disc of ``body_radius`` at (distance, bearing); inf where none.
+
+    ``r2`` is ``body_radius ** 2`` as Python computes it (libm ``pow``, which may differ from
+    ``body_radius * body_radius`` in the last bit; the reference uses ``**``).
+    """
     bx = distance * math.cos(bearing)
     by = distance * math.sin(bearing)
-    r2 = body_radius * body_radius
     for i in range(angles.size):
         cx = bx - positions[i, 0]
         cy = by - positions[i, 1]

@@ -262,6 +262,7 @@ def predicted_readings(
     angles = np.asarray(angles, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
     out = np.empty(angles.size)
-    _k.predicted_readings_kernel(float(distance), float(bearing), angles, positions, float(half_cone),
-                                 float(body_radius), out)
+    radius = float(body_radius)
+    _k.predicted_readings_kernel(float(distance), float(bearing), angles, positions, float(half_cone), radius,
+                                 radius**2, out)
     return out
