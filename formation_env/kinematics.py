@@ -9,13 +9,20 @@ are pure, batched over any leading dimensions, and use SI units (m, rad, s).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from formation_env.kernels import motion
 
+_TWO_PI = 2.0 * math.pi
+
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     """Wrap angles [rad] to [-pi, pi)."""
+    if isinstance(angle, float):  # Python or NumPy float scalar: the same operations in scalar form (the same
+        # result: floor modulo as in NumPy), without the array round trip (the navigator calls this per step)
+        return np.float64((float(angle) + math.pi) % _TWO_PI - math.pi)
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 

@@ -198,6 +198,22 @@ def test_leader_estimate_equals_reference() -> None:
         assert fast.predicted_heading(1.5) == lead_ref
 
 
+def test_policy_action_equals_normalise_command() -> None:
+    from _navigator_helpers import make_packet
+
+    from formation_env.policies.base import NonFiniteCommandError, normalise_command
+    from formation_env.policies.navigator.policy import _action
+
+    packet = make_packet()
+    rng = np.random.default_rng(6)
+    for v, w in zip(rng.uniform(-0.5, 0.5, 500), rng.uniform(-4.0, 4.0, 500)):
+        fast, ref = _action(float(v), float(w), packet), normalise_command(float(v), float(w), packet)
+        assert fast.dtype == ref.dtype == np.float32
+        np.testing.assert_array_equal(fast, ref)
+    with pytest.raises(NonFiniteCommandError, match="not finite"):
+        _action(math.nan, 0.0, packet)
+
+
 # ------------------------------------------------------------------------------------------ rollouts
 ECHOES = {"navigator": {"static_echo_age": 1.5}}  # the static-echo memory (off by default; config's rule value)
 
@@ -218,10 +234,10 @@ def _variant(kind: str) -> tuple[Any, dict[str, Any]]:
     raise ValueError(kind)
 
 
-def _rollout(kind: str, seed: int, ref: bool) -> Any:
+def _rollout(kind: str, seed: int, ref: bool, **extra: Any) -> Any:
     scenario, overrides = _variant(kind)
     with fastpath.use_reference(ref):
-        return run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=seed, **overrides)
+        return run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=seed, **overrides, **extra)
 
 
 def _assert_same_rollout(kind: str, seed: int) -> None:
@@ -245,17 +261,20 @@ def _assert_same_rollout(kind: str, seed: int) -> None:
 
 
 KINDS = ["packaged", "random", "random_echoes", "mirrored", "followers3", "noise2"]
+DEFAULT_KINDS = ["packaged", "random_echoes", "mirrored"]  # Form Change of F1 and of F2, N-r, static echoes
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", DEFAULT_KINDS)
 def test_rollout_equals_reference(kind: str) -> None:
     _assert_same_rollout(kind, 0)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 @pytest.mark.parametrize("kind", KINDS)
 def test_rollout_equals_reference_more_seeds(kind: str, seed: int) -> None:
+    if seed == 0 and kind in DEFAULT_KINDS:
+        pytest.skip("in the default tier")
     _assert_same_rollout(kind, seed)
 
 
@@ -274,7 +293,7 @@ def test_rollout_runs_the_compiled_kernels(monkeypatch: pytest.MonkeyPatch) -> N
             return _k(*args)
 
         monkeypatch.setattr(navigator_sonar, name, counted)
-    _rollout("random_echoes", 0, True)
+    _rollout("random_echoes", 0, True, max_cycles=200)
     assert not any(calls.values())
-    _rollout("random_echoes", 0, False)
+    _rollout("random_echoes", 0, False, max_cycles=200)
     assert all(calls.values()), calls

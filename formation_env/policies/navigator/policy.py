@@ -5,16 +5,28 @@ Registered as ``navigator``, ``navigator-previous`` and ``navigator-leader``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from formation_env.errors import ConfigError
 from formation_env.policies.base import BasePolicy, normalise_command
+from formation_env.policies.navigator import fastpath
 from formation_env.policies.navigator.config import NavigatorConfig
 from formation_env.policies.navigator.leader import LeaderNavigator
 from formation_env.policies.navigator.modes import FollowerNavigator
 from formation_env.types import FormationChange, SensorPacket
+
+
+def _action(v: float, omega: float, packet: SensorPacket) -> np.ndarray:
+    """:func:`~formation_env.policies.base.normalise_command` in scalar form (the same float32 action): the
+    normalised command clipped to [-1, 1]; a non-finite command goes to ``normalise_command``, which refuses it."""
+    if fastpath.REFERENCE or not (math.isfinite(v) and math.isfinite(omega)):
+        return normalise_command(v, omega, packet)
+    a = v / packet.v_max
+    b = omega / packet.omega_max
+    return np.array([min(max(a, -1.0), 1.0), min(max(b, -1.0), 1.0)], dtype=np.float32)
 
 
 def _build_config(
@@ -69,7 +81,7 @@ class NavigatorPolicy(BasePolicy):
             raise ConfigError(f"{self.name}: act() before reset()")
         v, omega = self.core.step(packet)
         self._pose = np.asarray(packet.pose_estimate, dtype=np.float64)
-        return normalise_command(v, omega, packet)
+        return _action(v, omega, packet)
 
     def status(self) -> dict[str, Any]:
         if not self._started:
@@ -109,7 +121,7 @@ class NavigatorLeaderPolicy(BasePolicy):
         if not self._started:
             raise ConfigError(f"{self.name}: act() before reset()")
         v, omega = self.core.step(packet)
-        return normalise_command(v, omega, packet)
+        return _action(v, omega, packet)
 
     def status(self) -> dict[str, Any]:
         return self.core.status() if self._started else {}
