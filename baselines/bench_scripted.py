@@ -17,7 +17,9 @@ One run measures, each case next to the core stepped with zero actions at the sa
     ``fujimori2018_large_obstacle`` against the core alone with zero actions for the same steps (target
     <= 2), and ``--nav-worlds`` (default 1,000) worlds of ``fujimori2018_large_obstacle_random`` through
     the navigator sweep (batched core runs of 50 worlds, 2 worker processes; target <= 2 minutes), with
-    the success rate. The navigator still steps per world in Python (issue 14 left open).
+    the success rate; the packaged episode is also timed on the navigator's pure-NumPy reference
+    (``fastpath.use_reference``) for the before/after ratio. The navigator's per-step sonar, estimate,
+    echo and avoidance arithmetic is compiled; its mode machine still steps per world in Python.
 
 Method: ``time.perf_counter``; (1) and (2) interleave their repetitions (scripted, core, scripted, ...)
 and keep the best of each, so a slow phase of a shared machine hits both alike; ratios are taken
@@ -160,17 +162,23 @@ def core_episode_of(scenario: str, steps: int) -> None:
         env.step(zero)
 
 
-def case_navigator_episode(reps: int) -> tuple[float, float, int]:
-    """(navigator episode [s], core alone for the same steps [s], steps) on the packaged Fujimori world."""
+def case_navigator_episode(reps: int) -> tuple[float, float, float, int]:
+    """(navigator episode [s], the same on the pure-NumPy reference [s], core alone for the same steps [s],
+    steps) on the packaged Fujimori world, interleaved."""
     import formation_env
+    from formation_env.policies.navigator import fastpath
 
     scenario = "fujimori2018_large_obstacle"
     res = formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=0)
     steps = len(res.log.actions)
-    nav, core = best_of([lambda: formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader",
-                                                           seed=0),
-                         lambda: core_episode_of(scenario, steps)], reps)
-    return nav, core, steps
+
+    def episode(reference: bool) -> None:
+        with fastpath.use_reference(reference):
+            formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=0)
+
+    nav, ref, core = best_of([lambda: episode(False), lambda: episode(True),
+                              lambda: core_episode_of(scenario, steps)], reps)
+    return nav, ref, core, steps
 
 
 def case_navigator_worlds(worlds: int, workers: int = 2) -> tuple[float, object]:
@@ -202,9 +210,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_navigator:
         print(f"\n== (4) navigator, B = 1 episode (best of {reps}, interleaved) and {args.nav_worlds} random-family "
               "worlds ==")
-        nav, core, n_steps = case_navigator_episode(reps)
+        nav, ref, core, n_steps = case_navigator_episode(reps)
         print(f"run_episode navigator, fujimori2018_large_obstacle seed 0, {n_steps} steps: {nav:.3f} s; core alone "
               f"{core:.3f} s; ratio {nav / core:.2f}; target <= 2")
+        print(f"  the same on the pure-NumPy reference (fastpath.use_reference): {ref:.3f} s; ratio {ref / core:.2f}; "
+              f"fast path / reference {nav / ref:.2f}")
         wall, result = case_navigator_worlds(args.nav_worlds)
         print(f"sweep of {args.nav_worlds} worlds (batches of 50, 2 workers): {wall:.1f} s; target <= 120 s")
         print(result.summary())  # type: ignore[attr-defined]

@@ -14,6 +14,8 @@ Modules (each testable on its own):
 * :mod:`.policy` -- the Policy classes registered as ``navigator``, ``navigator-previous`` and
   ``navigator-leader``.
 * :mod:`.evaluation` -- the issue-10 success criterion, Wilson intervals and many-seed sweeps.
+* :mod:`.fastpath` / :mod:`.reference` -- the switch between the compiled per-step arithmetic
+  (:mod:`formation_env.kernels.navigator_sonar`) and its pure-NumPy reference (issue 14).
 """
 
 from formation_env.policies.navigator.config import NavigatorConfig
