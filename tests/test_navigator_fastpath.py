@@ -297,3 +297,21 @@ def test_rollout_runs_the_compiled_kernels(monkeypatch: pytest.MonkeyPatch) -> N
     assert not any(calls.values())
     _rollout("random_echoes", 0, False, max_cycles=200)
     assert all(calls.values()), calls
+
+
+def test_mismatched_shapes_behave_as_the_reference() -> None:
+    """Arrays of different lengths are never indexed past their end by a kernel: the call goes to the
+    reference, which broadcasts where NumPy can (a scalar threshold) and otherwise raises NumPy's error."""
+    angles, positions = _layouts()[0]
+    with pytest.raises(ValueError, match="broadcast"):
+        sonar.centre_ranges(np.ones(5), angles, positions, 0.1)
+    with pytest.raises(ValueError, match="broadcast"):
+        sonar.eq3_weights(np.ones(7), np.ones(5, dtype=bool), 0, 6)
+    with pytest.raises(ValueError, match="broadcast"):
+        avoidance.detect_obstacles(np.ones(7), np.ones(7), np.ones(5, dtype=bool), np.ones(7), 0.0)
+    with pytest.raises(ValueError, match="broadcast"):
+        echoes.echo_points(np.zeros(3), np.ones(5), np.ones(7, dtype=bool), angles, positions, 3.0)
+    ranges = np.linspace(0.2, 1.4, 7)
+    np.testing.assert_array_equal(avoidance.detect_obstacles(ranges, 0.5), ranges < 0.5)
+    fast, ref = _both("detect_obstacles", avoidance, ranges, [0.5] * 7)
+    np.testing.assert_array_equal(fast, ref)

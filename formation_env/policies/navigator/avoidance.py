@@ -95,14 +95,16 @@ def detect_obstacles(
         return _reference().detect_obstacles(ranges, thresholds, tracking, leader_ranges, gate)
     ranges = np.asarray(ranges, dtype=np.float64)
     thr = np.asarray(thresholds, dtype=np.float64)
-    if thr.shape != ranges.shape:
+    if thr.ndim == 0:
         thr = np.broadcast_to(thr, ranges.shape)
     out = np.empty(ranges.size, dtype=bool)
     has_tracking = tracking is not None
     has_leader = leader_ranges is not None
-    _k.detect_kernel(ranges, thr, np.asarray(tracking, dtype=bool) if has_tracking else out,
-                     has_tracking, np.asarray(leader_ranges, dtype=np.float64) if has_leader else ranges,
-                     has_leader, float(gate), out)
+    track = np.asarray(tracking, dtype=bool) if has_tracking else out
+    lead = np.asarray(leader_ranges, dtype=np.float64) if has_leader else ranges
+    if ranges.ndim != 1 or thr.shape != ranges.shape or track.shape != ranges.shape or lead.shape != ranges.shape:
+        return _reference().detect_obstacles(ranges, thresholds, tracking, leader_ranges, gate)  # NumPy broadcasting
+    _k.detect_kernel(ranges, thr, track, has_tracking, lead, has_leader, float(gate), out)
     return out
 
 
@@ -116,8 +118,12 @@ def classify(
     """
     if fastpath.REFERENCE:
         return _reference().classify(detected, groups, ranges, back_distance)
-    code = _k.classify_kernel(np.asarray(detected, dtype=bool), groups.left, groups.front, groups.right,
-                              np.asarray(ranges, dtype=np.float64), float(back_distance))
+    det = np.asarray(detected, dtype=bool)
+    rng = np.asarray(ranges, dtype=np.float64)
+    left, front, right = (np.asarray(g, dtype=bool) for g in (groups.left, groups.front, groups.right))
+    if det.ndim != 1 or rng.shape != det.shape or any(g.shape != det.shape for g in (left, front, right)):
+        return _reference().classify(detected, groups, ranges, back_distance)
+    code = _k.classify_kernel(det, left, front, right, rng, float(back_distance))
     return None if code < 0 else _CLASSES[code]
 
 

@@ -35,10 +35,15 @@ def echo_points(pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray, angles:
     if fastpath.REFERENCE:
         return _reference().echo_points(pose, ranges, fired, angles, positions, range_max)
     angles = np.asarray(angles, dtype=np.float64)
+    ranges_a = np.asarray(ranges, dtype=np.float64)
+    fired_a = np.asarray(fired, dtype=bool)
+    positions_a = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    if angles.ndim != 1 or ranges_a.shape != angles.shape or fired_a.shape != angles.shape \
+            or positions_a.shape[0] != angles.size:
+        return _reference().echo_points(pose, ranges, fired, angles, positions, range_max)  # NumPy's broadcasting
     out = np.empty((angles.size, 2))
-    _k.echo_points_kernel(float(pose[0]), float(pose[1]), float(pose[2]), np.asarray(ranges, dtype=np.float64),
-                          np.asarray(fired, dtype=bool), angles,
-                          np.asarray(positions, dtype=np.float64).reshape(-1, 2), float(range_max), out)
+    _k.echo_points_kernel(float(pose[0]), float(pose[1]), float(pose[2]), ranges_a, fired_a, angles, positions_a,
+                          float(range_max), out)
     return out
 
 
@@ -70,6 +75,8 @@ class StaticEchoMemory:
         if fastpath.REFERENCE:
             return _reference().StaticEchoMemory.update(self, t, points)
         points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 2:  # (stored points passed this check when they came in)
+            return _reference().StaticEchoMemory.update(self, t, points)
         while self._store and t - self._store[0][0] > self.horizon:
             self._store.popleft()
         old = [p for (ts, p) in self._store if t - ts >= self.min_age]

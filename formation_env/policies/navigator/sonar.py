@@ -63,6 +63,8 @@ def centre_ranges(
     angles = np.asarray(angles, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
     ranges = np.asarray(ranges, dtype=np.float64)
+    if angles.ndim != 1 or ranges.shape != angles.shape or positions.shape[0] != angles.size:
+        return _reference().centre_ranges(ranges, angles, positions, echo_depth)  # NumPy's broadcasting / error
     out = np.empty(angles.size)
     _k.centre_ranges_kernel(ranges, angles, positions, float(echo_depth), out)
     return out
@@ -97,6 +99,8 @@ def eq3_weights(
     ranges = np.asarray(ranges, dtype=np.float64)
     fired = np.asarray(fired, dtype=bool)
     base = np.ones(ranges.size) if base_weights is None else np.asarray(base_weights, dtype=np.float64)
+    if ranges.ndim != 1 or fired.shape != ranges.shape or base.shape != ranges.shape:
+        return _reference().eq3_weights(ranges, fired, n_l, n_u, predicted_distance, gate, base_weights)
     out = np.empty(ranges.size)
     use_gate = predicted_distance is not None
     _k.eq3_weights_kernel(ranges, fired, int(n_l), int(n_u), float(predicted_distance) if use_gate else 0.0,
@@ -118,8 +122,11 @@ def measure_leader(ranges: np.ndarray, angles: np.ndarray, weights: np.ndarray) 
     if fastpath.REFERENCE:
         return _reference().measure_leader(ranges, angles, weights)
     weights = np.asarray(weights, dtype=np.float64)
-    total, d, g, count = _k.weighted_means_kernel(weights, np.asarray(ranges, dtype=np.float64),
-                                                  np.asarray(angles, dtype=np.float64))
+    ranges = np.asarray(ranges, dtype=np.float64)
+    angles = np.asarray(angles, dtype=np.float64)
+    if weights.ndim != 1 or ranges.shape != weights.shape or angles.shape != weights.shape:
+        return _reference().measure_leader(ranges, angles, weights)
+    total, d, g, count = _k.weighted_means_kernel(weights, ranges, angles)
     if total <= 0.0:
         return None
     return LeaderMeasurement(distance=d, bearing=g, weights=weights, count=count)
@@ -226,7 +233,11 @@ def visibility_bearing(
                                                predicted_bearing, clear_gate)
     angles = _check_angles(angles)
     centre = np.asarray(centre, dtype=np.float64)
-    i_a, i_b, bearing = _k.visibility_kernel(centre, angles, np.asarray(candidates, dtype=bool),
+    cand = np.asarray(candidates, dtype=bool)
+    if centre.shape != angles.shape or cand.shape != angles.shape:
+        return _reference().visibility_bearing(centre, angles, candidates, predicted_distance, gate, half_visibility,
+                                               predicted_bearing, clear_gate)
+    i_a, i_b, bearing = _k.visibility_kernel(centre, angles, cand,
                                              float(predicted_distance), float(gate), float(half_visibility),
                                              float(predicted_bearing),
                                              float(gate if clear_gate is None else clear_gate))
@@ -261,6 +272,8 @@ def predicted_readings(
         return _reference().predicted_readings(distance, bearing, angles, positions, half_cone, body_radius)
     angles = np.asarray(angles, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    if angles.ndim != 1 or positions.shape[0] != angles.size:
+        return _reference().predicted_readings(distance, bearing, angles, positions, half_cone, body_radius)
     out = np.empty(angles.size)
     radius = float(body_radius)
     _k.predicted_readings_kernel(float(distance), float(bearing), angles, positions, float(half_cone), radius,
