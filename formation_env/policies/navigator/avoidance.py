@@ -120,8 +120,10 @@ def classify(
         return _reference().classify(detected, groups, ranges, back_distance)
     det = np.asarray(detected, dtype=bool)
     rng = np.asarray(ranges, dtype=np.float64)
-    left, front, right = (np.asarray(g, dtype=bool) for g in (groups.left, groups.front, groups.right))
-    if det.ndim != 1 or rng.shape != det.shape or any(g.shape != det.shape for g in (left, front, right)):
+    left = np.asarray(groups.left, dtype=bool)
+    front = np.asarray(groups.front, dtype=bool)
+    right = np.asarray(groups.right, dtype=bool)
+    if not (det.ndim == 1 and rng.shape == det.shape == left.shape == front.shape == right.shape):
         return _reference().classify(detected, groups, ranges, back_distance)
     code = _k.classify_kernel(det, left, front, right, rng, float(back_distance))
     return None if code < 0 else _CLASSES[code]

@@ -37,7 +37,7 @@ def move_prediction(x: float, y: float, theta: float, v0: float, ts: float) -> t
 def fix_from_measurement(pose: np.ndarray, distance: float, bearing: float) -> np.ndarray:
     """Leader position implied by (d_f, gamma_f) seen from ``pose`` = (x, y, theta) [m, rad]."""
     ang = float(pose[2]) + bearing
-    return np.array([pose[0] + distance * np.cos(ang), pose[1] + distance * np.sin(ang)])
+    return np.array([pose[0] + distance * math.cos(ang), pose[1] + distance * math.sin(ang)])
 
 
 class LeaderEstimate:
