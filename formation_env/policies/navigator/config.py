@@ -550,6 +550,13 @@ class NavigatorConfig:
     leader_pass_stop: float = 0.4
     leader_pass_slow: float = 1.0
     leader_settle_speed: float = 0.5
+    # ---- navleader: random family from the leader's side (issue 10 item 3; docs "Random family, leader side") ----
+    leader_open_speed: float = 0.0
+    leader_no_back: bool = False
+    leader_track_heading: float = 0.0
+    leader_track_distance: float = 0.6
+    leader_pass_side: float = 0.0
+    leader_pass_confirm: bool = False
 
     def __post_init__(self) -> None:
         positive = (
@@ -600,6 +607,7 @@ class NavigatorConfig:
             "leader_pass_margin", "leader_pass_body", "leader_pass_delay", "open_close_rate",
             "final_longitudinal_gain", "leader_settle_time", "leader_settle_speed",
             "leader_pass_stop", "leader_pass_slow",
+            "leader_open_speed", "leader_track_heading", "leader_track_distance",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

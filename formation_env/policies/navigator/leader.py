@@ -63,6 +63,9 @@ class LeaderNavigator:
         self.goal_distance = math.nan
         self.arrived = False
         self.positions = np.asarray(packet.sonar_positions, dtype=np.float64).reshape(-1, 2)
+        self._front = np.abs(self.angles) < np.radians(20.0)
+        self.track_heading: float | None = None  # modelled heading of the followers [rad] (``leader_track_heading``)
+        self.track_time = -math.inf
         self.corridor_side = 0.0  # +1 / -1 while side-stepping an obstacle in the corridor, 0 otherwise
         self.a_since = -math.inf  # when the leader last entered A-mode [s] (``leader_ramp_time``)
         # formation pass (``leader_pass``): the line frame (start -> goal), the sonar map, the chosen side
@@ -79,6 +82,40 @@ class LeaderNavigator:
         self.extent: tuple[float, float, float] | None = None  # (left, right, rear) of the formation [m]
 
     def step(self, packet: SensorPacket) -> tuple[float, float]:
+        """The leader's command (v [m/s], omega [rad/s]) for this packet."""
+        v, w = self._command(packet)
+        if self.cfg.leader_track_heading > 0.0:
+            v, w = self._track_cap(float(packet.time), float(np.asarray(packet.pose_estimate)[2]), v, w)
+            self.command = (v, w)
+        return v, w
+
+    def _track_cap(self, t: float, theta: float, v: float, w: float) -> tuple[float, float]:
+        """Turn no faster than the followers can follow [RECON] (``leader_track_heading`` > 0): L models its
+        followers' heading as a first-order lag of its own, time constant T = ``heading_lag`` + d / v (the
+        followers' heading-estimate lag plus the time a follower d = ``leader_track_distance`` [m] behind needs
+        to reach the point where L turned, at L's speed v), and caps omega so that its heading stays within
+        ``leader_track_heading`` [rad] of that model."""
+        cfg = self.cfg
+        dt = t - self.track_time if math.isfinite(self.track_time) else 0.0
+        self.track_time = t
+        if self.track_heading is None:
+            self.track_heading = theta
+        if dt > 0.0:
+            lag = self._estimate_lag(dt) + cfg.leader_track_distance / max(abs(v), 0.5 * cfg.v0)
+            err = float(wrap_angle(theta - self.track_heading))
+            self.track_heading = float(wrap_angle(self.track_heading + err * min(1.0, dt / lag)))
+            lo = (float(wrap_angle(self.track_heading - theta)) - cfg.leader_track_heading) / dt
+            hi = (float(wrap_angle(self.track_heading - theta)) + cfg.leader_track_heading) / dt
+            w = float(np.clip(w, min(lo, 0.0), max(hi, 0.0)))
+        return v, w
+
+    def _estimate_lag(self, ts: float) -> float:
+        """[s] the followers' heading-estimate lag at control period ``ts`` [s] (``LeaderEstimate``: the
+        heading is differenced over ``heading_window`` samples and low-passed: window / 2 x Ts + Ts / speed_gain,
+        1.5 s with the defaults)."""
+        return 0.5 * self.cfg.heading_window * ts + ts / self.cfg.speed_gain
+
+    def _command(self, packet: SensorPacket) -> tuple[float, float]:
         cfg = self.cfg
         t = float(packet.time)
         pose = np.asarray(packet.pose_estimate, dtype=np.float64)
@@ -102,6 +139,8 @@ class LeaderNavigator:
                 self.command = command
                 return command
         flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
+        if cfg.leader_no_back and (flag == avoidance.FLAG_BACK or t < self.back_until):
+            flag = avoidance.FLAG_FRONT  # never reverse into the followers: turn on the spot (below)
         if t < self.back_until:
             flag = avoidance.FLAG_BACK
         elif flag == avoidance.FLAG_BACK:
@@ -123,8 +162,13 @@ class LeaderNavigator:
             self.flag = FLAG_NS
         else:
             command = self._seek(pose, goal, t)
-        v = float(np.clip(command[0], -cfg.v_max, cfg.v_max))
-        w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
+        v, w = command
+        if cfg.leader_no_back and flag is not None and bool(np.any(self._front & (ranges < cfg.back_distance))):
+            v = 0.0  # too close ahead and no reversing: turn on the spot towards the chosen side
+        if cfg.leader_open_speed > 0.0 and self.flag != FLAG_NF and self.flag != FLAG_FINAL and v > 0.0:
+            v = max(v, cfg.leader_open_speed)  # avoiding: faster than the followers' estimate (they drop back)
+        v = float(np.clip(v, -cfg.v_max, cfg.v_max))
+        w = float(np.clip(w, -cfg.omega_max, cfg.omega_max))
         self.command = (v, w)
         return v, w
 
@@ -246,6 +290,24 @@ class LeaderNavigator:
         hit = (along > -rear) & (along < dist) & (lateral > -right - m) & (lateral < left + m)
         return not bool(hit.any())
 
+    def _own_strip_blocked(self, occ: np.ndarray, pose: np.ndarray, goal: np.ndarray) -> bool:
+        """Whether an occupied map cell lies in L's own swept strip (half width ``leader_pass_body`` [m]) along
+        the straight line from L to its goal, within ``leader_pass_trigger`` [m] ahead (``leader_pass_confirm``):
+        the front sonars' cones are 30 deg wide, so both reading short says only that something lies within
+        +-15 deg, not that it is in L's way."""
+        if occ.size == 0:
+            return False
+        g = np.asarray(goal, dtype=np.float64) - pose[:2]
+        dist = float(np.hypot(g[0], g[1]))
+        if dist < 1e-6:
+            return False
+        u = g / dist
+        d = occ - pose[:2]
+        along = d[:, 0] * u[0] + d[:, 1] * u[1]
+        lateral = np.abs(-d[:, 0] * u[1] + d[:, 1] * u[0])
+        ahead = min(self.cfg.leader_pass_trigger, dist)
+        return bool(np.any((along > 0.0) & (along < ahead) & (lateral < self.cfg.leader_pass_body)))
+
     def _pass_step(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
                    goal: np.ndarray) -> tuple[float, float] | None:
         """Formation pass [RECON] (``leader_pass``): when both front sonars see an obstacle within
@@ -276,10 +338,14 @@ class LeaderNavigator:
             near = (ranges < cfg.leader_pass_trigger) & (ranges < dist_goal)
             if not (front.any() and bool(np.all(near[front]))):
                 return None
+            if cfg.leader_pass_confirm and not self._own_strip_blocked(occ, pose, goal):
+                return None
             for scale in (1.0, 0.0):  # the formation's corridor; where there is no room for it, L's own
                 self.scale = scale
                 lanes = {side: self._push(cells, side, 0.0) for side in (1.0, -1.0)}
                 side = 1.0 if abs(lanes[1.0]) <= abs(lanes[-1.0]) else -1.0
+                if cfg.leader_pass_side != 0.0 and math.isfinite(lanes[math.copysign(1.0, cfg.leader_pass_side)]):
+                    side = math.copysign(1.0, cfg.leader_pass_side)
                 if math.isfinite(lanes[side]):
                     break
             if not math.isfinite(lanes[side]):
@@ -310,7 +376,7 @@ class LeaderNavigator:
         err = float(wrap_angle(phi + psi - pose[2]))
         omega = float(np.clip(cfg.leader_heading_gain * err, -cfg.leader_pass_omega, cfg.leader_pass_omega))
         self.flag = avoidance.FLAG_FRONT if self.lane != 0.0 else FLAG_NS
-        v = cfg.v0 * max(0.0, math.cos(err))
+        v = (cfg.leader_open_speed if cfg.leader_open_speed > 0.0 else cfg.v0) * max(0.0, math.cos(err))
         if occ.size:  # slow down before a cell in L's own way (a tighter turn at the same turn rate)
             u = np.array([math.cos(pose[2]), math.sin(pose[2])])
             dd = occ - pose[:2]
