@@ -557,6 +557,7 @@ class NavigatorConfig:
     leader_track_distance: float = 0.6
     leader_pass_side: float = 0.0
     leader_pass_confirm: bool = False
+    leader_pass_own: bool = False
 
     def __post_init__(self) -> None:
         positive = (
@@ -596,6 +597,7 @@ class NavigatorConfig:
             "leader_pass_trigger", "leader_pass_lookahead", "leader_pass_omega", "leader_pass_max_heading",
             "leader_pass_pursuit", "leader_pass_max_lane", "leader_map_cell",
             "leader_map_threshold",
+            "leader_track_distance",
             "open_half_angle",
             "back_time",
         )
@@ -607,7 +609,7 @@ class NavigatorConfig:
             "leader_pass_margin", "leader_pass_body", "leader_pass_delay", "open_close_rate",
             "final_longitudinal_gain", "leader_settle_time", "leader_settle_speed",
             "leader_pass_stop", "leader_pass_slow",
-            "leader_open_speed", "leader_track_heading", "leader_track_distance",
+            "leader_open_speed", "leader_track_heading",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",
@@ -657,6 +659,11 @@ class NavigatorConfig:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
                 raise ConfigError(f"NavigatorConfig.{name} = {value!r}: must be in (0, 1]")
+        if self.leader_pass_side not in (-1.0, 0.0, 1.0):
+            raise ConfigError(
+                f"NavigatorConfig.leader_pass_side = {self.leader_pass_side!r}: must be -1 (right), 0 (shorter step) "
+                "or 1 (left)"
+            )
         if not isinstance(self.heading_window, int) or self.heading_window < 1:
             raise ConfigError(
                 f"NavigatorConfig.heading_window = {self.heading_window!r}: must be an int >= 1"

@@ -290,6 +290,11 @@ class LeaderNavigator:
         hit = (along > -rear) & (along < dist) & (lateral > -right - m) & (lateral < left + m)
         return not bool(hit.any())
 
+    def _pass_scales(self) -> tuple[float, ...]:
+        """Corridors a pass plans, first choice first: 1 = the formation's, 0 = L's own body only
+        (``leader_pass_own``: L leaves the obstacle to its followers, which Form Change as in [S0])."""
+        return (0.0,) if self.cfg.leader_pass_own else (1.0, 0.0)
+
     def _own_strip_blocked(self, occ: np.ndarray, pose: np.ndarray, goal: np.ndarray) -> bool:
         """Whether an occupied map cell lies in L's own swept strip (half width ``leader_pass_body`` [m]) along
         the straight line from L to its goal, within ``leader_pass_trigger`` [m] ahead (``leader_pass_confirm``):
@@ -340,7 +345,7 @@ class LeaderNavigator:
                 return None
             if cfg.leader_pass_confirm and not self._own_strip_blocked(occ, pose, goal):
                 return None
-            for scale in (1.0, 0.0):  # the formation's corridor; where there is no room for it, L's own
+            for scale in self._pass_scales():  # the formation's corridor; where there is no room for it, L's own
                 self.scale = scale
                 lanes = {side: self._push(cells, side, 0.0) for side in (1.0, -1.0)}
                 side = 1.0 if abs(lanes[1.0]) <= abs(lanes[-1.0]) else -1.0
@@ -351,7 +356,7 @@ class LeaderNavigator:
             if not math.isfinite(lanes[side]):
                 return None
             self.pass_side, self.pass_since, self.lane = side, t, lanes[side]
-        for scale in (1.0, 0.0):  # what the map needs now (phantom echoes clear up): the formation's corridor first
+        for scale in self._pass_scales():  # what the map needs now (phantom echoes clear up): the formation's first
             self.scale = scale
             lane = self._push(cells, self.pass_side, 0.0)
             if math.isfinite(lane):
