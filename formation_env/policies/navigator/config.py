@@ -402,6 +402,24 @@ class NavigatorConfig:
             behind L along L's estimated heading - d_ref cos gamma_ref): it stops at its slot's distance behind
             L, not at d_ref. 0 = off.
         open_close_rate: [m/s] an opened follower closes by at most this rate. 0 = in one step.
+    Random family from the leader's side, branch navleader (docs "Random family from the leader's side")
+    [RECON]; every one OFF by default (measured, none lifts the random family over 100 worlds):
+        leader_open_speed: > 0: L drives at this speed [m/s] in A-mode, N-s and a pass. Rule: v_max (0.2 m/s);
+            the followers' estimate of L's speed is capped at v0, so each drops back by
+            (v_max cos(gamma_ref) - v0) / k_d = 0.09-0.12 m, more than the 5 cm that make the closed
+            Triangle's rotation about L contact-free (rigid-body check of the Pioneer bodies).
+        leader_no_back: L never reverses (its followers are behind it): a front reading below ``back_distance``
+            stops it and it turns on the spot to its chosen side.
+        leader_track_heading: > 0: L caps its turn rate so that its heading leads a first-order model of its
+            followers' heading by at most this [rad]; the model's time constant is the followers' heading-estimate
+            lag (heading_window / 2 x Ts + Ts / speed_gain = 1.5 s) + ``leader_track_distance`` [m] / L's speed.
+            Rule for the cap: 10 deg, under the 12.5 deg at which a left turn brings F2's front corner onto L's
+            rear in the closed Triangle. leader_track_distance: 0.6 m, the followers' d_ref.
+        leader_pass_side: -1 / +1: a pass goes right / left of the obstacle where that lane is feasible; 0: the
+            side with the shorter step.
+        leader_pass_confirm: a pass starts only when a map cell lies in L's own strip (half width
+            ``leader_pass_body``) on the straight line to the goal within ``leader_pass_trigger``.
+        leader_pass_own: a pass plans L's own corridor only (the obstacle is left to the followers' Form Change).
     """
 
     # switches
