@@ -91,10 +91,10 @@ class LeaderNavigator:
 
     def _track_cap(self, t: float, theta: float, v: float, w: float) -> tuple[float, float]:
         """Turn no faster than the followers can follow [RECON] (``leader_track_heading`` > 0): L models its
-        followers' heading as a first-order lag of its own, time constant T = ``heading_lag`` + d / v (the
-        followers' heading-estimate lag plus the time a follower d = ``leader_track_distance`` [m] behind needs
-        to reach the point where L turned, at L's speed v), and caps omega so that its heading stays within
-        ``leader_track_heading`` [rad] of that model."""
+        followers' heading as a first-order lag of its own, time constant T = ``_estimate_lag`` + d / v (the
+        followers' heading-estimate lag, from their ``heading_window`` and ``speed_gain``, plus the time a
+        follower d = ``leader_track_distance`` [m] behind needs to reach the point where L turned, at L's
+        speed v), and caps omega so that its heading stays within ``leader_track_heading`` [rad] of that model."""
         cfg = self.cfg
         dt = t - self.track_time if math.isfinite(self.track_time) else 0.0
         self.track_time = t
