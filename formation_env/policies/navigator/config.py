@@ -531,6 +531,11 @@ class NavigatorConfig:
     chain_turn_radius: float = 0.5
     chain_calibration_time: float = 1.0
     chain_calibrate_design: bool = False
+    # 3-4 followers, round 2 (issue 10, branch navmulti2; docs "3-4 followers, round 2")
+    chain_stall_slow: bool = True
+    chain_line_extra: float = 0.1
+    nr_tail_margin: float = 0.2
+    nr_tail_via: float = 0.6
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
     leader_pass: bool = False
     leader_pass_trigger: float = 2.5
@@ -636,6 +641,7 @@ class NavigatorConfig:
             "chain_stall_time",
             "chain_turn_radius",
             "chain_calibration_time",
+            "chain_line_extra", "nr_tail_margin", "nr_tail_via",
         )
         for name in positive:
             value = getattr(self, name)

@@ -108,5 +108,6 @@ class GuardMixin:
         d = self._line_gap(ranges)
         if d is None:
             return math.inf
-        span = max(self.state.d_ref - self.cfg.line_gap_stop, 1e-6)
-        return self.cfg.v0 * max(0.0, (d - self.cfg.line_gap_stop) / span)
+        stop = self.cfg.line_gap_stop + (self.cfg.chain_line_extra if self._chain else 0.0)  # navmulti2
+        span = max(self.state.d_ref - stop, 1e-6)
+        return self.cfg.v0 * max(0.0, (d - stop) / span)

@@ -168,6 +168,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._reconstructed = False
         self._free_side = 1.0
         self._tail_extra = 0.0  # [s] extra Wait of a Form Change behind the tail of a column (reform)
+        self._tail_line = False  # the Form Change lined up behind the tail of a column, not its first choice
         self._chain = False  # the Form Change lined up behind the own (second-rank) leader (reform)
         self._ranges = np.full(self.angles.size, float(packet.range_max))
         self._detected = np.zeros(self.angles.size, dtype=bool)
@@ -175,6 +176,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._far_seen = -math.inf
         self._opened = 0.0  # [m] the opening added to d_ref now (``open_close_rate`` ramps it down)
         self._stalled_since: float | None = None
+        self._slow_since: float | None = None  # [s] since when N-f commands standstill (chain_stall_slow)
         self._range_max = float(packet.range_max)
         self._echoes = (None if cfg.static_echo_age <= 0.0 else
                         echoes.StaticEchoMemory(2.0 * cfg.static_echo_age, cfg.static_echo_age,
@@ -419,8 +421,9 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             command = self._approach_step(t, pose, previous_flag)
             if command is not None:
                 return command
-        if (cfg.chain_stall_time > 0.0 and self._stalled_since is not None
-                and t - self._stalled_since >= cfg.chain_stall_time and self._judge_chain_stall()):
+        held = [since for since in (self._stalled_since, self._slow_since) if since is not None]
+        if (cfg.chain_stall_time > 0.0 and held
+                and t - min(held) >= cfg.chain_stall_time and self._judge_chain_stall()):
             self._form_change(t, pose, st.flag)  # held behind its own leader, which stopped: Line behind it
         return self._follow(t, pose, ranges, fired, goal)
 
@@ -512,6 +515,9 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             self._stalled_since = t if self._stalled_since is None else self._stalled_since
         else:
             self._stalled_since = None
+        # a second rank at standstill for any reason (its leader's estimate stopped in front of it) [RECON, navmulti2]
+        slow = cfg.chain_stall_slow and v <= 0.1 * cfg.v0 and flag != FLAG_FINAL and t > self._calibrate_until
+        self._slow_since = (t if self._slow_since is None else self._slow_since) if slow else None
         omega_cap = cfg.omega_follow_max
         if cfg.start_omega_max > 0.0 and t <= self._calibrate_until:  # the formation settles from its start [RECON]
             omega_cap = min(omega_cap, cfg.start_omega_max)

@@ -113,6 +113,7 @@ class FormChangeMixin:
         slots = self.slots if self.team is None else {a: xy for a, xy in self.slots.items() if a in self.team}
         own = self.original[0]
         self._tail_extra = 0.0
+        self._tail_line = False
         if self._second_rank() and own in slots:  # second rank (chain): Line behind the own leader
             if cfg.chain_side_of_leader:  # it drives in its leader's track: the way past is that leader's side
                 self._free_side = roles.chain_side(self.agent, own, slots, side)
@@ -127,6 +128,7 @@ class FormChangeMixin:
             if tail != leader:  # the Line slot behind the first choice is taken: the tail of its column
                 self._tail_extra = max(0.0, (slots[leader][0] - slots[tail][0]) / cfg.v0)
                 leader = tail
+                self._tail_line = True
                 rel = np.asarray(slots[tail], dtype=np.float64) - np.asarray(slots[self.agent], dtype=np.float64)
         return leader, rel
 
@@ -144,9 +146,11 @@ class FormChangeMixin:
             guess = pose[:2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
             self.est.reassign(guess, float(pose[2]))
         self._line_rel = rel
+        # a chain keeps room for its leader's turn at that leader's N-r start (navmulti2)
+        distance = cfg.line_distance + (cfg.chain_line_extra if self._chain else 0.0)
         st.leader, st.d_ref, st.gamma_ref, st.shape_code = (
             new_leader,
-            cfg.line_distance,
+            distance,
             cfg.line_bearing,
             cfg.line_shape_code,
         )
@@ -164,7 +168,7 @@ class FormChangeMixin:
         self._request = FormationChange(
             follower=self.agent,
             leader=new_leader,
-            distance=cfg.line_distance,
+            distance=distance,
             bearing=cfg.line_bearing,
             shape_code=cfg.line_shape_code,
         )
@@ -179,6 +183,9 @@ class FormChangeMixin:
         # beside the Line leader, nr_design_slot False: Eq. 7's lateral distance d_f1, the design's
         if abs(rel[1]) >= abs(rel[0]) and not self.cfg.nr_design_slot:
             rel = np.array([rel[0], math.copysign(max(abs(rel[1]), d_f), rel[1])])  # longitudinal offset
+        if self._tail_line and self.cfg.nr_tail_margin > 0.0 and abs(rel[1]) > 1e-6:  # P farther out (navmulti2):
+            # the tail's own tracking error (F4 beside F2) adds to the 5.5 cm design gap between me and F2
+            rel = np.array([rel[0], rel[1] + math.copysign(self.cfg.nr_tail_margin, rel[1])])
         c, s = math.cos(self._design_heading(pose)), math.sin(self._design_heading(pose))
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
 
@@ -231,6 +238,10 @@ class FormChangeMixin:
             lateral = abs(float(u[0] * off[1] - u[1] * off[0]))  # Line leader's distance from the segment
             if lateral < cfg.nr_pass_clearance and 0.0 < float(np.dot(off, u)) < float(np.hypot(*seg)):
                 via = pose[:2] - line_leader[:2]  # Q = P + (F1 - F2): beside F1 as P is beside F2
+        if self._tail_line and cfg.nr_tail_via > 0.0 and float(np.hypot(*seg)) > 0:  # (navmulti2)
+            # from the tail of the other column: first to Q straight behind P, then up P's drift line (as from Line
+            # behind the neighbour beside P); the straight line crosses that neighbour's rear
+            via = -cfg.nr_tail_via * np.array([math.cos(theta_p), math.sin(theta_p)])
         st.reconstruction = Reconstruction(target=target, theta_p=theta_p, start=t, drift_left=drift_left,
                                            line_leader=line_leader, via_offset=via)
         st.timers.last_fix = t
