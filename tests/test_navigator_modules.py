@@ -401,6 +401,12 @@ def test_line_slot_clearance_must_be_non_negative() -> None:
         NavigatorConfig(line_slot_clearance=-0.1)
 
 
+@pytest.mark.parametrize("name", ["chain_line_extra", "nr_tail_margin", "nr_tail_via"])
+def test_wedge_round_2_lengths_must_be_non_negative(name: str) -> None:
+    with pytest.raises(ConfigError, match=rf"{name} = -0.05: must be a finite number >= 0"):
+        NavigatorConfig(**{name: -0.05})
+
+
 def test_clamped_bearing_limits_the_cut_towards_one_side_only() -> None:
     ref, cut = 0.1, 0.05
     # towards the limited side (left, +1): turned back to ref + cut

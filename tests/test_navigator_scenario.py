@@ -144,9 +144,9 @@ def three_followers() -> dict[int, Any]:
 
 def test_3_followers_line_up_in_a_chain_and_pass(three_followers: dict[int, Any]) -> None:
     """Wedge of 3 (issue 10): F1 lines up behind F2, F3 (blocked on the same side, behind F1) lines up
-    behind its own leader F1; nothing is refused, commands stay finite. Honest floor: measured on the merged
-    defaults 11/20 over seeds 0-19 (5/10 on these seeds 0-9) and 10/20 on seeds 20-39 (docs/policies_navigator.md,
-    "3-4 followers"); main before the wedge rules had 2/20."""
+    behind its own leader F1; nothing is refused, commands stay finite. Measured (branch navmulti2,
+    docs/policies_navigator.md "3-4 followers, round 2"): 20/20 over seeds 0-19 and 20/20 over the held-out
+    seeds 20-39; the merged defaults before it had 11/20 and 10/20 (5/10 on these seeds 0-9)."""
     for res in three_followers.values():
         assert len(res.log.agents) == 4
         assert np.all(np.isfinite(res.log.actions))
@@ -155,7 +155,21 @@ def test_3_followers_line_up_in_a_chain_and_pass(three_followers: dict[int, Any]
         assert any(e[1] == "follower_2" and "follower_0" in e[2] for e in fc), fc
         assert not any("refused" in e[2] for e in res.log.events)
     outcomes = [judge(r) for r in three_followers.values()]
-    assert sum(o.success for o in outcomes) >= 4, [o.cause for o in outcomes]
+    assert sum(o.success for o in outcomes) >= 9, [o.cause for o in outcomes]
+
+
+def test_3_followers_chain_lines_up_while_its_leader_waits(three_followers: dict[int, Any]) -> None:
+    """navmulti2: F3 makes its chain Form Change while F1 stands in its 5 s Wait (it is at standstill behind F1
+    for ``chain_stall_time``), not 10 s later when it meets the obstacle F1 avoided (the merged defaults: 35.6 s
+    against F1's 26 s in the seeds where F3 hit the obstacle), and its Line reference is ``line_distance`` +
+    ``chain_line_extra`` (0.7 m): F1's corners sweep 0.30 m when it turns on the spot at its N-r start."""
+    for seed, res in three_followers.items():
+        log = res.log
+        fc = {e[1]: e[0] for e in reversed(_changes(res))}  # first change of each follower
+        assert fc["follower_2"] - fc["follower_0"] <= 6.0, (seed, fc)
+        k = int(round(fc["follower_2"] / log.dt)) + 2
+        i = log.agents.index("follower_2")
+        assert float(np.hypot(*log.reference_offset[k, i])) == pytest.approx(0.7, abs=1e-6), seed
 
 
 def test_4_followers_line_up_behind_the_tail_without_a_crash() -> None:

@@ -534,8 +534,9 @@ class NavigatorConfig:
     # 3-4 followers, round 2 (issue 10, branch navmulti2; docs "3-4 followers, round 2")
     chain_stall_slow: bool = True
     chain_line_extra: float = 0.1
-    nr_tail_margin: float = 0.2
+    nr_tail_margin: float = 0.25
     nr_tail_via: float = 0.6
+    nr_tail_gap_stop: float = 0.1
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
     leader_pass: bool = False
     leader_pass_trigger: float = 2.5
@@ -641,7 +642,7 @@ class NavigatorConfig:
             "chain_stall_time",
             "chain_turn_radius",
             "chain_calibration_time",
-            "chain_line_extra", "nr_tail_margin", "nr_tail_via",
+            "chain_line_extra", "nr_tail_margin", "nr_tail_via", "nr_tail_gap_stop",
         )
         for name in positive:
             value = getattr(self, name)

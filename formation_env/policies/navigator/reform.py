@@ -349,6 +349,16 @@ class FormChangeMixin:
                 c = math.cos(float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2])))
                 if float(np.hypot(rel[0], rel[1])) < cfg.line_distance + cfg.gate and c > 0.1:
                     v = min(v, cfg.v0 / c)
+            if self._tail_line and cfg.nr_tail_gap_stop > 0.0:  # (navmulti2) the robots ahead brake for the goal
+                # while the Move-Predicted Line leader drives on: the raw front readings (|phi| <= 30 deg) cap the speed,
+                # v0 at a Line's reading (line_distance - along - echo_depth, 0.21 m), 0 at nr_tail_gap_stop [m]
+                front = np.abs(self.angles) <= math.radians(30.0) + 1e-9
+                if front.any():
+                    r = float(np.min(self._ranges[front]))
+                    line_reading = cfg.line_distance - float(np.max(self.along[front])) - cfg.echo_depth
+                    span = max(line_reading - cfg.nr_tail_gap_stop, 1e-6)
+                    if r < line_reading + 0.05:
+                        v = min(v, cfg.v0 * max(0.0, (r - cfg.nr_tail_gap_stop) / span))
             return v, float(np.clip(w, -cfg.omega_avoid, cfg.omega_avoid))
         return None
 
