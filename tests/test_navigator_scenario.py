@@ -172,11 +172,13 @@ def test_3_followers_chain_lines_up_while_its_leader_waits(three_followers: dict
         assert float(np.hypot(*log.reference_offset[k, i])) == pytest.approx(0.7, abs=1e-6), seed
 
 
-def test_4_followers_line_up_behind_the_tail_without_a_crash() -> None:
+def test_4_followers_line_up_behind_the_tail_and_reconstruct() -> None:
     """Wedge of 4: the Line slot behind F2 is 0.31 m from F4's slot, so F1 lines up behind F4 (the tail of
-    the free column) and F3 behind F1; the env refuses nothing and every command is finite. The 4-follower
-    success rate is below target (docs), so only the structure is asserted here."""
-    for seed in range(2):
+    the free column) and F3 behind F1; the env refuses nothing and every command is finite. From the tail F1's
+    N-r drives to P 0.25 m farther out (``nr_tail_margin``) via a point straight behind it (``nr_tail_via``)
+    and reconstructs; measured (navmulti2) 14/20 over seeds 0-19 (0/20 before), so 2 of these 3 must succeed."""
+    wins = 0
+    for seed in range(3):
         res = _run(scenario_variant(n_followers=4), seed)
         assert len(res.log.agents) == 5
         assert np.all(np.isfinite(res.log.actions))
@@ -184,6 +186,10 @@ def test_4_followers_line_up_behind_the_tail_without_a_crash() -> None:
         assert fc and fc[0][1] == "follower_0" and "follower_3" in fc[0][2], fc
         assert any(e[1] == "follower_2" and "follower_0" in e[2] for e in fc), fc
         assert not any("refused" in e[2] for e in res.log.events)
+        out = judge(res)
+        wins += out.success
+        assert "N-r start" in out.events, (seed, out.cause)
+    assert wins >= 2
 
 
 def test_random_large_obstacle_family_runs() -> None:

@@ -380,6 +380,32 @@ class NavigatorConfig:
             design puts that leader when L is at its goal (L's goal + the leader's slot, rotated by the
             estimated heading), not of L's goal itself: a second-rank leader (F1 for F3) or a Line leader
             stops 0.6 m or more short of L's goal, so its follower never braked with it.
+    3-4 followers, round 2 (issue 10, branch navmulti2; docs "3-4 followers, round 2") [RECON]:
+        chain_stall_slow: the chain Form Change by standstill (``chain_stall_time``) also counts a second-rank
+            follower whose own N-f command is at standstill (v <= 0.1 v0; not in F-mode, not while the start
+            settles), not only one held by its guard: F3 behind F1 standing in its Wait is stopped by the SMI
+            (its leader estimate stopped 0.6 m ahead), its guard never capped it, and it met the obstacle F1
+            had avoided 10 s later (3 followers, seeds 0-19: F3-obstacle x4, chain Form Change at 35.6 s).
+        chain_line_extra: [m] a chain follower's Line reference is ``line_distance`` + this, and its Line gap
+            stop (``line_gap_stop``) is moved back by as much: at its N-r start its leader (F1) turns on the
+            spot, which sweeps a Pioneer's corners 0.30 m from its centre, and a chain 0.52-0.58 m behind it
+            was hit (F1-F3 x5 of seeds 0-19). Rule: 0.1 m = 0.30 + 0.30 (both corner radii) + 0.1 margin - the
+            0.6 m Line. It stays in Line to the end (``chain_reconstruct`` off): 0.7 m straight behind F1 moves
+            the wedge's final pair distances by at most 0.1 m.
+        nr_tail_margin: [m] a follower that lined up behind the tail of the other column (``roles.line_tail``:
+            F1 behind F4) puts its N-r target P this much farther out than its design slot beside its first
+            choice (F2): P is laid out from the tail's estimate, 1 m away, whose heading is 4-6 deg and position
+            6-9 cm off at that moment (F1 just drove 0.85 m sideways to reach the tail's track), and the tail
+            itself stands 6 cm off its own slot; the design gap beside F2 is 5.5 cm. Chosen among 0.2 / 0.25 /
+            0.3 on seeds 0-19 (8 / 14 / 12 of 20 with ``nr_tail_gap_stop``; 0.3 leaves final pair errors
+            > 0.2 m to the tail). 0 = off.
+        nr_tail_via: [m] from the tail, N-r first drives to Q = P - this along the drift (straight behind P),
+            then up P's drift line, as a follower in Line beside P does: the straight line crosses the rear of
+            the first choice (F2). 0 = off.
+        nr_tail_gap_stop: [m] from the tail, N-r's speed is capped by the raw readings of the sonars within
+            30 deg of the heading: v0 at a Line's reading (``line_distance`` - sensor offset - ``echo_depth``),
+            0 at this reading: the robots ahead (F4, F2) brake for the goal while the Move-Predicted Line
+            leader drives on (F1-F4 contacts at 58 s, 2-3 of 20). 0 = off.
     Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
     width") [RECON]. ``final_longitudinal_gain`` and ``open_close_rate`` are on by default; ``leader_pass`` is
     OFF by default since the merge: with the other branches' start rules it fired in jittered packaged starts

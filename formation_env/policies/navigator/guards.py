@@ -29,6 +29,7 @@ class GuardMixin:
     angles: np.ndarray
     positions: np.ndarray
     groups: SonarGroups
+    _chain: bool
 
     def _static_echoes(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
                        previous_flag: int) -> np.ndarray:

@@ -350,7 +350,7 @@ class FormChangeMixin:
                 if float(np.hypot(rel[0], rel[1])) < cfg.line_distance + cfg.gate and c > 0.1:
                     v = min(v, cfg.v0 / c)
             if self._tail_line and cfg.nr_tail_gap_stop > 0.0:  # (navmulti2) the robots ahead brake for the goal
-                # while the Move-Predicted Line leader drives on: the raw front readings (|phi| <= 30 deg) cap the speed,
+                # while the Move-Predicted Line leader drives on: the raw readings (|phi| <= 30 deg) cap the speed,
                 # v0 at a Line's reading (line_distance - along - echo_depth, 0.21 m), 0 at nr_tail_gap_stop [m]
                 front = np.abs(self.angles) <= math.radians(30.0) + 1e-9
                 if front.any():
