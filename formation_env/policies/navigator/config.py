@@ -563,6 +563,7 @@ class NavigatorConfig:
     nr_tail_margin: float = 0.25
     nr_tail_via: float = 0.6
     nr_tail_gap_stop: float = 0.1
+    nr_tail_side_clear: float = 0.2
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
     leader_pass: bool = False
     leader_pass_trigger: float = 2.5
@@ -668,7 +669,7 @@ class NavigatorConfig:
             "chain_stall_time",
             "chain_turn_radius",
             "chain_calibration_time",
-            "chain_line_extra", "nr_tail_margin", "nr_tail_via", "nr_tail_gap_stop",
+            "chain_line_extra", "nr_tail_margin", "nr_tail_via", "nr_tail_gap_stop", "nr_tail_side_clear",
         )
         for name in positive:
             value = getattr(self, name)

@@ -349,6 +349,15 @@ class FormChangeMixin:
                 c = math.cos(float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2])))
                 if float(np.hypot(rel[0], rel[1])) < cfg.line_distance + cfg.gate and c > 0.1:
                     v = min(v, cfg.v0 / c)
+            if (self._tail_line and cfg.nr_tail_side_clear > 0.0 and rec.via_offset is None
+                    and rec.line_leader is not None):  # (navmulti2) last leg from the tail, the first choice beside:
+                # the estimate's heading error (4-10 deg towards the column) turns the front corner into its side
+                off = rec.line_leader[:2] - pose[:2]
+                side = 1.0 if float(u[0] * off[1] - u[1] * off[0]) > 0 else -1.0
+                beside = side * self.angles > math.radians(20.0)
+                if beside.any() and float(np.min(self._ranges[beside])) < cfg.nr_tail_side_clear:
+                    turn = 0.5 * cfg.omega_avoid
+                    w = min(w, -turn) if side > 0 else max(w, turn)
             if self._tail_line and cfg.nr_tail_gap_stop > 0.0:  # (navmulti2) the robots ahead brake for the goal
                 # while the Move-Predicted Line leader drives on: the raw readings (|phi| <= 30 deg) cap the speed,
                 # v0 at a Line's reading (line_distance - along - echo_depth, 0.21 m), 0 at nr_tail_gap_stop [m]
