@@ -176,7 +176,8 @@ def test_4_followers_line_up_behind_the_tail_and_reconstruct() -> None:
     """Wedge of 4: the Line slot behind F2 is 0.31 m from F4's slot, so F1 lines up behind F4 (the tail of
     the free column) and F3 behind F1; the env refuses nothing and every command is finite. From the tail F1's
     N-r drives to P 0.25 m farther out (``nr_tail_margin``) via a point straight behind it (``nr_tail_via``)
-    and reconstructs; measured (navmulti2) 14/20 over seeds 0-19 (0/20 before), so 2 of these 3 must succeed."""
+    and reconstructs; measured (navmulti2) 18/20 over seeds 0-19 and 17/20 over the held-out 20-39 (0/20 before),
+    so 2 of these 3 must succeed."""
     wins = 0
     for seed in range(3):
         res = _run(scenario_variant(n_followers=4), seed)

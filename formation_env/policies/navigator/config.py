@@ -397,8 +397,8 @@ class NavigatorConfig:
             choice (F2): P is laid out from the tail's estimate, 1 m away, whose heading is 4-6 deg and position
             6-9 cm off at that moment (F1 just drove 0.85 m sideways to reach the tail's track), and the tail
             itself stands 6 cm off its own slot; the design gap beside F2 is 5.5 cm. Chosen among 0.2 / 0.25 /
-            0.3 on seeds 0-19 (8 / 14 / 12 of 20 with ``nr_tail_gap_stop``; 0.3 leaves final pair errors
-            > 0.2 m to the tail). 0 = off.
+            0.3 on seeds 0-19 (8 / 14 / 12 of 20 before ``nr_tail_side_clear``, 17 / 18 / - with it; 0.3 leaves
+            final pair errors > 0.2 m to the tail). 0 = off.
         nr_tail_via: [m] from the tail, N-r first drives to Q = P - this along the drift (straight behind P),
             then up P's drift line, as a follower in Line beside P does: the straight line crosses the rear of
             the first choice (F2). 0 = off.
@@ -406,6 +406,11 @@ class NavigatorConfig:
             30 deg of the heading: v0 at a Line's reading (``line_distance`` - sensor offset - ``echo_depth``),
             0 at this reading: the robots ahead (F4, F2) brake for the goal while the Move-Predicted Line
             leader drives on (F1-F4 contacts at 58 s, 2-3 of 20). 0 = off.
+        nr_tail_side_clear: [m] on the last N-r leg from the tail, while a sonar more than 20 deg towards the
+            column's side (where F2 is) reads less than this, the follower turns away at omega_avoid / 2: it drives
+            up P's drift line in the estimate's heading, 4-10 deg off towards F2, and its front corner met F2's
+            side at the goal (F1-F2 x4 of seeds 0-19). Rule: 0.2 m raw = 0.5 m centre to centre sideways (sensor
+            0.1 m inside the side, F2's half width 0.2 m), 0.045 m more than the design's 0.455 m. 0 = off.
     Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
     width") [RECON]. ``final_longitudinal_gain`` and ``open_close_rate`` are on by default; ``leader_pass`` is
     OFF by default since the merge: with the other branches' start rules it fired in jittered packaged starts
