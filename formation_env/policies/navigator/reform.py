@@ -360,7 +360,7 @@ class FormChangeMixin:
                     w = min(w, -turn) if side > 0 else max(w, turn)
             if self._tail_line and cfg.nr_tail_gap_stop > 0.0:  # (navmulti2) the robots ahead brake for the goal
                 # while the Move-Predicted Line leader drives on: the raw readings (|phi| <= 30 deg) cap the speed,
-                # v0 at a Line's reading (line_distance - along - echo_depth, 0.21 m), 0 at nr_tail_gap_stop [m]
+                # v0 at a Line's reading (line_distance - along - echo_depth, 0.20 m), 0 at nr_tail_gap_stop [m]
                 front = np.abs(self.angles) <= math.radians(30.0) + 1e-9
                 if front.any():
                     r = float(np.min(self._ranges[front]))
