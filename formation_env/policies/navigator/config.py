@@ -550,6 +550,17 @@ class NavigatorConfig:
     leader_pass_stop: float = 0.4
     leader_pass_slow: float = 1.0
     leader_settle_speed: float = 0.5
+    # ---- navfollow: random family with 2 followers, the followers' side (docs "Random family: the followers yield") ----
+    guard_reverse: float = 0.0
+    open_leader_strip: float = 0.0
+    open_leader_ahead: float = 0.0
+    yield_speed: float = 0.0
+    yield_window: float = 0.1
+    yield_hold: float = 1.0
+    open_on_yield: bool = False
+    yield_half_angle: float = math.radians(45.0)
+    yield_leader_cone: bool = False
+    follow_reverse_max: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -600,6 +611,8 @@ class NavigatorConfig:
             "leader_pass_margin", "leader_pass_body", "leader_pass_delay", "open_close_rate",
             "final_longitudinal_gain", "leader_settle_time", "leader_settle_speed",
             "leader_pass_stop", "leader_pass_slow",
+            "guard_reverse", "open_leader_strip", "open_leader_ahead", "yield_speed", "yield_window", "yield_hold",
+            "yield_half_angle", "follow_reverse_max",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

@@ -53,6 +53,57 @@ class GuardMixin:
         other = ~leader_cone | (ranges < leader_raw - cfg.shadow_margin)
         return ahead & (ranges < cfg.open_lookahead) & other
 
+    def _in_leader_way(self, pose: np.ndarray, ranges: np.ndarray, far: np.ndarray) -> np.ndarray:
+        """(S,) bool: the sonars of ``far`` whose echo, placed on the sonar axis with the own dead-reckoned pose,
+        lies ahead of the leader estimate (along its estimated heading, beyond ``open_leader_ahead`` [m]) and less
+        than ``open_leader_strip`` [m] beside its centre line: an obstacle in the *leader's* way, which the leader
+        will swerve round, not one beside it in the follower's own way (Form Change) [RECON, navfollow]."""
+        cfg = self.cfg
+        pts = echoes.echo_points(pose, ranges, far, self.angles, self.positions, math.inf)
+        rel = pts - self.est.position
+        c, s = math.cos(self.est.theta), math.sin(self.est.theta)
+        ahead = rel[:, 0] * c + rel[:, 1] * s
+        beside = -rel[:, 0] * s + rel[:, 1] * c
+        with np.errstate(invalid="ignore"):
+            return far & (ahead > cfg.open_leader_ahead) & (np.abs(beside) < cfg.open_leader_strip)
+
+    def _yield_speed(self, t: float, ranges: np.ndarray, fired: np.ndarray) -> float:
+        """Speed cap [m/s] of a follower whose neighbour in front brakes or reverses (``yield_speed`` > 0) [RECON,
+        navfollow].
+
+        Each guard sonar (:meth:`_guard_watch`, |phi| <= 45 deg) keeps its last three readings. When the oldest was
+        at formation distance (below its start reading + ``yield_window`` [m]: it saw the neighbour, not an obstacle
+        approaching from afar), the range rate over the three, seen from the own speed, gives the speed of what it
+        sees along the beam: v_seen = v_own + (dr / dt) / cos(phi). Below ``yield_speed`` [m/s] the follower matches
+        it (down to -``guard_reverse``) for ``yield_hold`` [s] after the last such reading: a leader that stops
+        at an obstacle and backs away closes the Triangle's 3.5 cm corner gap in 0.3 s, long before the
+        Leader Estimate's 2 s window sees it slow. inf = no cap."""
+        cfg = self.cfg
+        if cfg.yield_speed <= 0.0:
+            return math.inf
+        hist, times = self._yield_hist, self._yield_times
+        new = fired & np.isfinite(ranges)
+        hist[1:, new] = hist[:-1, new]
+        times[1:, new] = times[:-1, new]
+        hist[0, new] = ranges[new]
+        times[0, new] = t
+        if self._in_line() or t <= self._calibrate_until:
+            return math.inf
+        watch = self._guard_watch() & (np.abs(self.angles) <= cfg.yield_half_angle) & new
+        if cfg.yield_leader_cone:
+            watch &= self._leader_cone
+        span = times[0] - times[2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ok = watch & (span > 0.0) & (hist[2] < self._start_min + cfg.yield_window)
+            seen = self.state.command[0] + (hist[0] - hist[2]) / span / np.cos(self.angles)
+        slow = ok & (seen < cfg.yield_speed)
+        if slow.any():
+            self._yield_until = t + cfg.yield_hold
+            self._yield_v = float(np.clip(np.min(seen[slow]), -cfg.guard_reverse, cfg.v0))
+        elif (ok & (seen >= cfg.yield_speed)).any():  # the neighbour moves again
+            self._yield_v = min(cfg.v0, max(self._yield_v, float(np.min(seen[ok]))))
+        return self._yield_v if t < self._yield_until else math.inf
+
     def _guard_watch(self) -> np.ndarray:
         """Forward sonars (|phi| < 70 deg) that saw a neighbour closer than ``guard_watch`` at the start."""
         return (np.abs(self.angles) < np.radians(70.0)) & (self._start_min < self.cfg.guard_watch)
@@ -79,7 +130,8 @@ class GuardMixin:
         excess = float(np.max((self._start_min - cfg.guard_margin - ranges)[watch]))
         if excess <= 0.0:
             return math.inf
-        return cfg.v0 * max(0.0, 1.0 - excess / cfg.guard_band)
+        # navfollow: with guard_reverse > 0 the ramp goes on below 0: the follower backs away (yields)
+        return cfg.v0 * max(-cfg.guard_reverse / cfg.v0, 1.0 - excess / cfg.guard_band)
 
     def _in_line(self) -> bool:
         """Whether the follower is in Line behind its Form Change leader (after Form Change, before N-r)."""

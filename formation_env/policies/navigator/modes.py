@@ -180,6 +180,12 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                         echoes.StaticEchoMemory(2.0 * cfg.static_echo_age, cfg.static_echo_age,
                                                 0.5 * cfg.v0 * cfg.static_echo_age))
         self._static = np.zeros(self.angles.size, dtype=bool)
+        self._guard_cap = math.inf  # [m/s] the guard's speed cap of the latest N-f step (status)
+        self._yield_hist = np.full((3, self.angles.size), np.nan)  # last three readings per sonar [m] (guards)
+        self._yield_times = np.full((3, self.angles.size), np.nan)  # their times [s]
+        self._yield_until = -math.inf
+        self._leader_cone = np.zeros(self.angles.size, dtype=bool)  # cones that contain the leader's predicted body
+        self._yield_v = math.inf
 
     # ---------------------------------------------------------------- helpers
     def _start_heading(self, pose: np.ndarray, goal: Any) -> float:
@@ -321,12 +327,15 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             tm.last_near = t
         if cfg.open_distance > 0.0:
             far = self._far_obstacle(ranges, tracking | leader_cone, leader_raw)
+            if cfg.open_leader_strip > 0.0:  # only an obstacle in the leader's own way opens (navfollow)
+                far = self._in_leader_way(pose, ranges, far)
             if packet.goal is not None:  # nothing beyond the goal matters (the arena wall behind it)
                 far &= ranges < float(np.hypot(*(np.asarray(packet.goal) - pose[:2])))
             far |= self._static & (np.abs(self.angles) <= cfg.open_half_angle) & (ranges < cfg.open_lookahead)
             if far.any():
                 self._far_seen = t
         self._detected = detected
+        self._leader_cone = leader_cone
         flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
         if flag == FLAG_LEFT_FRONT_RIGHT:
             tm.lfr_since = t if tm.lfr_since is None else tm.lfr_since
@@ -506,8 +515,13 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                 lon = float(rel[0] * math.cos(theta_l) + rel[1] * math.sin(theta_l))
                 lon_ref = st.d_ref * math.cos(st.gamma_ref)
                 v = min(v, max(-cfg.v_slow, v_l + cfg.final_longitudinal_gain * (lon - lon_ref)))
-        cap = self._guard_speed(ranges)
+        cap = min(self._guard_speed(ranges), self._yield_speed(t, ranges, fired))
+        if cfg.open_on_yield and t < self._yield_until and not st.form_changed:  # the leader brakes: open up
+            self._far_seen = t  # (navfollow; in Line the follower drives in its leader's track)
+        self._guard_cap = cap
         v = min(v, cap)
+        if cfg.follow_reverse_max > 0.0:  # no rear sonars: never back away blindly at the SMI's full speed (navfollow)
+            v = max(v, -cfg.follow_reverse_max)
         if cap <= 0.1 * cfg.v0 and v <= 0.1 * cfg.v0:  # held up by the guard: a neighbour or an obstacle
             self._stalled_since = t if self._stalled_since is None else self._stalled_since
         else:
@@ -545,5 +559,6 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             "v_cmd": float(st.command[0]),
             "omega_cmd": float(st.command[1]),
             "event": self._event,
+            "guard_cap": float(self._guard_cap),
             "open": bool(self.cfg.open_distance > 0.0 and self._time - self._far_seen <= self.cfg.open_hold),
         }
