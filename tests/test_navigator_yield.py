@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 import pytest
-
 from _navigator_helpers import make_packet
+
 from formation_env.config import load_scenario
 from formation_env.episode import run_episode
 from formation_env.errors import ConfigError
@@ -28,7 +28,7 @@ _START = np.array([0.15, 0.20, 0.18, 0.18, 3.5, 3.5, 3.5])
 
 
 def _follower(**overrides: object) -> FollowerNavigator:
-    cfg = NavigatorConfig(calibrate_design=False, yield_speed=0.05, guard_reverse=0.06, **overrides)
+    cfg = NavigatorConfig(calibrate_design=False, yield_speed=0.01, guard_reverse=0.06, **overrides)
     nav = FollowerNavigator(cfg)
     nav.reset(make_packet(ranges=_START))
     nav._calibrate_until = -math.inf  # the start calibration is over
@@ -36,11 +36,10 @@ def _follower(**overrides: object) -> FollowerNavigator:
     return nav
 
 
-def _feed(nav: FollowerNavigator, readings: list[np.ndarray], dt: float = 0.28) -> float:
-    cap = math.inf
-    for k, r in enumerate(readings):
-        cap = nav._yield_speed(k * dt, r, np.ones(r.size, dtype=bool))
-    return cap
+def _feed(nav: FollowerNavigator, readings: list[np.ndarray], dt: float = 0.28, v: float = 0.1) -> list[float]:
+    """Caps [m/s] after each firing of every sonar, the follower driving straight at ``v`` along +x."""
+    return [nav._yield_speed(k * dt, r, np.ones(r.size, dtype=bool), np.array([v * k * dt, 0.0, 0.0]))
+            for k, r in enumerate(readings)]
 
 
 @pytest.mark.parametrize(("name", "value"), [("guard_reverse", -0.05), ("yield_speed", -0.1),
@@ -57,7 +56,7 @@ def test_yield_leaves_a_neighbour_at_formation_speed_alone(seed: int) -> None:
     rng = np.random.default_rng(seed)
     nav = _follower()
     readings = [_START + np.where(_START < 3.0, rng.normal(0.0, 0.01, _START.size), 0.0) for _ in range(40)]
-    caps = [nav._yield_speed(0.28 * k, r, np.ones(r.size, dtype=bool)) for k, r in enumerate(readings)]
+    caps = _feed(nav, readings)
     assert sum(math.isfinite(c) for c in caps) <= 2  # a rare noise dip may cap for a moment, never for long
 
 
@@ -67,7 +66,7 @@ def test_yield_matches_a_leader_that_stops_or_backs(v_leader: float) -> None:
     nav = _follower()
     close = (0.1 - v_leader) * 0.28
     readings = [_START - np.where(np.arange(_START.size) == 3, k * close, 0.0) for k in range(3)]
-    cap = _feed(nav, readings)
+    cap = _feed(nav, readings)[-1]
     assert cap == pytest.approx(max(v_leader, -0.06), abs=0.01)
 
 
@@ -75,7 +74,7 @@ def test_yield_ignores_an_obstacle_approaching_from_afar() -> None:
     """An echo that was far (not at formation distance) and closes at v0 is an obstacle: no yield (A-mode)."""
     nav = _follower()
     readings = [np.where(np.arange(_START.size) == 4, 0.9 - 0.028 * k, _START) for k in range(3)]
-    assert math.isinf(_feed(nav, readings))
+    assert all(math.isinf(c) for c in _feed(nav, readings))
 
 
 def test_in_leader_way_tells_the_leaders_strip_from_the_side() -> None:

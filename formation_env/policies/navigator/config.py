@@ -402,6 +402,25 @@ class NavigatorConfig:
             behind L along L's estimated heading - d_ref cos gamma_ref): it stops at its slot's distance behind
             L, not at d_ref. 0 = off.
         open_close_rate: [m/s] an opened follower closes by at most this rate. 0 = in one step.
+    Random family, the followers' side (branch navfollow; docs "Random family: the followers' side") [RECON].
+    Measured: 41 of the 46 leader-follower contacts of worlds 0-49 come 0.4-0.9 s after the reactive leader's
+    A-Back (it stops at the obstacle and backs at 0.05 m/s); the Triangle leaves 3.5 cm between L's rear and F2's
+    front, less than a follower at v0 covers while one sonar refires (7 x 40 ms) and it brakes (0.3 m/s^2):
+        open_base: [m] a standing margin: in N-f (not in F-mode, not in Line) the distance reference is d_ref + this
+            (closing at ``open_close_rate`` in F-mode). 0 = off.
+        yield_speed, yield_window, yield_hold, yield_half_angle, yield_turn_max: the yield guard
+            (``GuardMixin._yield_speed``): the speed of what a forward guard sonar (|phi| <= yield_half_angle) sees at
+            formation distance (its oldest of three readings below the start reading + yield_window [m]), from the
+            range change and the own dead-reckoned travel along the beam over the three readings (own heading turned
+            by at most yield_turn_max [rad]); below yield_speed [m/s] the follower's speed is capped at it for
+            yield_hold [s]. yield_speed 0 = off.
+        guard_reverse: [m/s] the yield's cap may go down to -guard_reverse (the follower backs away from a leader
+            that backs towards it; Pioneer-1s have no rear sonars, so only this far). 0 = never below 0.
+        follow_reverse_max: [m/s] the SMI command of N-f never backs faster than this (an opened or fallen-back
+            follower slows down instead of reversing blindly into a neighbour behind it). 0 = unlimited.
+        open_leader_strip, open_leader_ahead: > 0: the far-obstacle trigger of ``open_distance`` counts only echoes
+            (placed on the sonar axis) more than open_leader_ahead [m] ahead of the leader estimate and less than
+            open_leader_strip [m] beside its centre line: an obstacle in the leader's own way, not in the follower's.
     """
 
     # switches
@@ -550,17 +569,17 @@ class NavigatorConfig:
     leader_pass_stop: float = 0.4
     leader_pass_slow: float = 1.0
     leader_settle_speed: float = 0.5
-    # ---- navfollow: random family with 2 followers, the followers' side (docs "Random family: the followers yield") ----
+    # ---- navfollow: random family, 2 followers, the followers side (docs "Random family: the followers yield") ----
     guard_reverse: float = 0.0
     open_leader_strip: float = 0.0
     open_leader_ahead: float = 0.0
     yield_speed: float = 0.0
     yield_window: float = 0.1
     yield_hold: float = 1.0
-    open_on_yield: bool = False
     yield_half_angle: float = math.radians(45.0)
-    yield_leader_cone: bool = False
     follow_reverse_max: float = 0.0
+    yield_turn_max: float = 0.05
+    open_base: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -612,7 +631,8 @@ class NavigatorConfig:
             "final_longitudinal_gain", "leader_settle_time", "leader_settle_speed",
             "leader_pass_stop", "leader_pass_slow",
             "guard_reverse", "open_leader_strip", "open_leader_ahead", "yield_speed", "yield_window", "yield_hold",
-            "yield_half_angle", "follow_reverse_max",
+            "yield_half_angle", "follow_reverse_max", "yield_turn_max",
+            "open_base",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

@@ -67,35 +67,42 @@ class GuardMixin:
         with np.errstate(invalid="ignore"):
             return far & (ahead > cfg.open_leader_ahead) & (np.abs(beside) < cfg.open_leader_strip)
 
-    def _yield_speed(self, t: float, ranges: np.ndarray, fired: np.ndarray) -> float:
+    def _yield_speed(self, t: float, ranges: np.ndarray, fired: np.ndarray, pose: np.ndarray) -> float:
         """Speed cap [m/s] of a follower whose neighbour in front brakes or reverses (``yield_speed`` > 0) [RECON,
         navfollow].
 
-        Each guard sonar (:meth:`_guard_watch`, |phi| <= 45 deg) keeps its last three readings. When the oldest was
-        at formation distance (below its start reading + ``yield_window`` [m]: it saw the neighbour, not an obstacle
-        approaching from afar), the range rate over the three, seen from the own speed, gives the speed of what it
-        sees along the beam: v_seen = v_own + (dr / dt) / cos(phi). Below ``yield_speed`` [m/s] the follower matches
-        it (down to -``guard_reverse``) for ``yield_hold`` [s] after the last such reading: a leader that stops
-        at an obstacle and backs away closes the Triangle's 3.5 cm corner gap in 0.3 s, long before the
-        Leader Estimate's 2 s window sees it slow. inf = no cap."""
+        Each guard sonar (:meth:`_guard_watch`, |phi| <= ``yield_half_angle``) keeps its last three readings and the
+        own dead-reckoned pose at each. When the oldest was at formation distance (below its start reading +
+        ``yield_window`` [m]: it saw the neighbour, not an obstacle approaching from afar) and the own heading turned
+        by at most ``yield_turn_max`` [rad] over the window (a turning follower sweeps its cones over the body), the
+        range change plus the own travel along the beam gives the speed of what it sees: v_seen = (own travel along
+        the beam + dr) / dt / cos(phi). Below ``yield_speed`` [m/s] the follower matches it (down to
+        -``guard_reverse``) for ``yield_hold`` [s] after the last such reading: a leader that stops at an obstacle
+        and backs away closes the Triangle's 3.5 cm corner gap in 0.3 s, long before the Leader Estimate's 2 s
+        window sees it slow. inf = no cap."""
         cfg = self.cfg
         if cfg.yield_speed <= 0.0:
             return math.inf
-        hist, times = self._yield_hist, self._yield_times
+        hist, times, poses = self._yield_hist, self._yield_times, self._yield_pose
         new = fired & np.isfinite(ranges)
         hist[1:, new] = hist[:-1, new]
-        times[1:, new] = times[:-1, new]
         hist[0, new] = ranges[new]
+        times[1:, new] = times[:-1, new]
         times[0, new] = t
+        poses[1:, new] = poses[:-1, new]
+        poses[0, new] = np.asarray(pose, dtype=np.float64)[:3]
         if self._in_line() or t <= self._calibrate_until:
             return math.inf
         watch = self._guard_watch() & (np.abs(self.angles) <= cfg.yield_half_angle) & new
-        if cfg.yield_leader_cone:
-            watch &= self._leader_cone
         span = times[0] - times[2]
         with np.errstate(invalid="ignore", divide="ignore"):
             ok = watch & (span > 0.0) & (hist[2] < self._start_min + cfg.yield_window)
-            seen = self.state.command[0] + (hist[0] - hist[2]) / span / np.cos(self.angles)
+            # a turning follower sweeps its cones over the neighbour's body: that range rate is no speed
+            ok &= np.abs(np.angle(np.exp(1j * (poses[0, :, 2] - poses[2, :, 2])))) <= cfg.yield_turn_max
+            # own dead-reckoned travel along each beam over the window (a static echo closes by exactly that)
+            beam = poses[0, :, 2] + self.angles
+            own = (poses[0, :, 0] - poses[2, :, 0]) * np.cos(beam) + (poses[0, :, 1] - poses[2, :, 1]) * np.sin(beam)
+            seen = (own + hist[0] - hist[2]) / span / np.cos(self.angles)
         slow = ok & (seen < cfg.yield_speed)
         if slow.any():
             self._yield_until = t + cfg.yield_hold

@@ -183,8 +183,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._guard_cap = math.inf  # [m/s] the guard's speed cap of the latest N-f step (status)
         self._yield_hist = np.full((3, self.angles.size), np.nan)  # last three readings per sonar [m] (guards)
         self._yield_times = np.full((3, self.angles.size), np.nan)  # their times [s]
+        self._yield_pose = np.full((3, self.angles.size, 3), np.nan)  # the own (x, y, theta) then [m, rad]
         self._yield_until = -math.inf
-        self._leader_cone = np.zeros(self.angles.size, dtype=bool)  # cones that contain the leader's predicted body
         self._yield_v = math.inf
 
     # ---------------------------------------------------------------- helpers
@@ -335,7 +335,6 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             if far.any():
                 self._far_seen = t
         self._detected = detected
-        self._leader_cone = leader_cone
         flag = avoidance.classify(detected, self.groups, ranges, cfg.back_distance)
         if flag == FLAG_LEFT_FRONT_RIGHT:
             tm.lfr_since = t if tm.lfr_since is None else tm.lfr_since
@@ -490,6 +489,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         if cfg.close_in_line and self._in_line():  # in Line the follower drives in its leader's track: no opening
             self._far_seen = -math.inf
         opening = cfg.open_distance if cfg.open_distance > 0.0 and t - self._far_seen <= cfg.open_hold else 0.0
+        if cfg.open_base > 0.0 and flag != FLAG_FINAL and not self._in_line():  # a standing margin (navfollow)
+            opening = max(opening, cfg.open_base)
         if cfg.open_close_rate > 0.0 and opening < self._opened:  # close up gently [RECON, navrand]
             opening = max(opening, self._opened - cfg.open_close_rate * self.dt)
         self._opened = opening
@@ -515,13 +516,11 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                 lon = float(rel[0] * math.cos(theta_l) + rel[1] * math.sin(theta_l))
                 lon_ref = st.d_ref * math.cos(st.gamma_ref)
                 v = min(v, max(-cfg.v_slow, v_l + cfg.final_longitudinal_gain * (lon - lon_ref)))
-        cap = min(self._guard_speed(ranges), self._yield_speed(t, ranges, fired))
-        if cfg.open_on_yield and t < self._yield_until and not st.form_changed:  # the leader brakes: open up
-            self._far_seen = t  # (navfollow; in Line the follower drives in its leader's track)
+        cap = min(self._guard_speed(ranges), self._yield_speed(t, ranges, fired, pose))
         self._guard_cap = cap
+        if cfg.follow_reverse_max > 0.0:  # no rear sonars: the SMI does not back away blindly (navfollow); the guards'
+            v = max(v, -cfg.follow_reverse_max)  # caps may (a neighbour closing in from the front)
         v = min(v, cap)
-        if cfg.follow_reverse_max > 0.0:  # no rear sonars: never back away blindly at the SMI's full speed (navfollow)
-            v = max(v, -cfg.follow_reverse_max)
         if cap <= 0.1 * cfg.v0 and v <= 0.1 * cfg.v0:  # held up by the guard: a neighbour or an obstacle
             self._stalled_since = t if self._stalled_since is None else self._stalled_since
         else:
