@@ -1,5 +1,6 @@
 """The followers' side of the random family (issue 10, branch navfollow): a follower yields to a leader that
-brakes or backs away in front of it, and opens the formation only for an obstacle in the leader's own way.
+brakes or backs away in front of it (range rate of its echo), keeps a standing margin behind it, and the
+opening's far-obstacle trigger can be limited to an obstacle in the leader's own way.
 
 Units: m, rad, s. The episode test uses the packaged Fujimori world without its obstacle and a scripted leader
 that stops and backs away (what the reactive ``navigator-leader`` does at an obstacle it cannot turn past).
@@ -123,8 +124,8 @@ def _contacts(seed: int, **params: float) -> list:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_followers_yield_to_a_leader_that_backs_away(seed: int) -> None:
-    """Without the yield a follower meets the leader when it backs (the Leader Estimate's 2 s window still says
-    v0); with it, no contact."""
+def test_standing_margin_keeps_the_followers_off_a_leader_that_backs(seed: int) -> None:
+    """With the Triangle's 3.5 cm corner gap a follower meets the leader when it stops and backs (the Leader
+    Estimate's 2 s window still says v0); with the 0.1 m standing margin and the yield, no contact."""
     assert _contacts(seed)
-    assert not _contacts(seed, yield_speed=0.05, guard_reverse=0.06)
+    assert not _contacts(seed, open_base=0.1, yield_speed=0.03, guard_reverse=0.06, follow_reverse_max=0.005)
