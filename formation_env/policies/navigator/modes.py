@@ -558,6 +558,6 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             "v_cmd": float(st.command[0]),
             "omega_cmd": float(st.command[1]),
             "event": self._event,
-            "guard_cap": float(self._guard_cap),
+            "guard_cap": float(self._guard_cap) if math.isfinite(self._guard_cap) else None,
             "open": bool(self.cfg.open_distance > 0.0 and self._time - self._far_seen <= self.cfg.open_hold),
         }
