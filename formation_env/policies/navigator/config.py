@@ -414,8 +414,9 @@ class NavigatorConfig:
             range change and the own dead-reckoned travel along the beam over the three readings (own heading turned
             by at most yield_turn_max [rad]); below yield_speed [m/s] the follower's speed is capped at it for
             yield_hold [s]. yield_speed 0 = off.
-        guard_reverse: [m/s] the yield's cap may go down to -guard_reverse (the follower backs away from a leader
-            that backs towards it; Pioneer-1s have no rear sonars, so only this far). 0 = never below 0.
+        guard_reverse: [m/s] the yield's cap and the start-calibrated guard's ramp (``_guard_speed``) may go down
+            to -guard_reverse (the follower backs away from a leader that backs towards it; Pioneer-1s have no rear
+            sonars, so only this slowly). 0 = never below 0 (the guard as before).
         follow_reverse_max: [m/s] the SMI command of N-f never backs faster than this (an opened or fallen-back
             follower slows down instead of reversing blindly into a neighbour behind it). 0 = unlimited.
         open_leader_strip, open_leader_ahead: > 0: the far-obstacle trigger of ``open_distance`` counts only echoes
