@@ -182,6 +182,12 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                         echoes.StaticEchoMemory(2.0 * cfg.static_echo_age, cfg.static_echo_age,
                                                 0.5 * cfg.v0 * cfg.static_echo_age))
         self._static = np.zeros(self.angles.size, dtype=bool)
+        self._guard_cap = math.inf  # [m/s] the guard's speed cap of the latest N-f step (status)
+        self._yield_hist = np.full((3, self.angles.size), np.nan)  # last three readings per sonar [m] (guards)
+        self._yield_times = np.full((3, self.angles.size), np.nan)  # their times [s]
+        self._yield_pose = np.full((3, self.angles.size, 3), np.nan)  # the own (x, y, theta) then [m, rad]
+        self._yield_until = -math.inf
+        self._yield_v = math.inf
 
     # ---------------------------------------------------------------- helpers
     def _start_heading(self, pose: np.ndarray, goal: Any) -> float:
@@ -323,6 +329,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             tm.last_near = t
         if cfg.open_distance > 0.0:
             far = self._far_obstacle(ranges, tracking | leader_cone, leader_raw)
+            if cfg.open_leader_strip > 0.0:  # only an obstacle in the leader's own way opens (navfollow)
+                far = self._in_leader_way(pose, ranges, far)
             if packet.goal is not None:  # nothing beyond the goal matters (the arena wall behind it)
                 far &= ranges < float(np.hypot(*(np.asarray(packet.goal) - pose[:2])))
             far |= self._static & (np.abs(self.angles) <= cfg.open_half_angle) & (ranges < cfg.open_lookahead)
@@ -484,6 +492,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         if cfg.close_in_line and self._in_line():  # in Line the follower drives in its leader's track: no opening
             self._far_seen = -math.inf
         opening = cfg.open_distance if cfg.open_distance > 0.0 and t - self._far_seen <= cfg.open_hold else 0.0
+        if cfg.open_base > 0.0 and flag != FLAG_FINAL and not self._in_line():  # a standing margin (navfollow)
+            opening = max(opening, cfg.open_base)
         if cfg.open_close_rate > 0.0 and opening < self._opened:  # close up gently [RECON, navrand]
             opening = max(opening, self._opened - cfg.open_close_rate * self.dt)
         self._opened = opening
@@ -509,7 +519,10 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                 lon = float(rel[0] * math.cos(theta_l) + rel[1] * math.sin(theta_l))
                 lon_ref = st.d_ref * math.cos(st.gamma_ref)
                 v = min(v, max(-cfg.v_slow, v_l + cfg.final_longitudinal_gain * (lon - lon_ref)))
-        cap = self._guard_speed(ranges)
+        cap = min(self._guard_speed(ranges), self._yield_speed(t, ranges, fired, pose))
+        self._guard_cap = cap
+        if cfg.follow_reverse_max > 0.0:  # no rear sonars: the SMI does not back away blindly (navfollow); the guards'
+            v = max(v, -cfg.follow_reverse_max)  # caps may (a neighbour closing in from the front)
         v = min(v, cap)
         if cap <= 0.1 * cfg.v0 and v <= 0.1 * cfg.v0:  # held up by the guard: a neighbour or an obstacle
             self._stalled_since = t if self._stalled_since is None else self._stalled_since
@@ -551,5 +564,6 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             "v_cmd": float(st.command[0]),
             "omega_cmd": float(st.command[1]),
             "event": self._event,
+            "guard_cap": float(self._guard_cap) if math.isfinite(self._guard_cap) else None,
             "open": bool(self.cfg.open_distance > 0.0 and self._time - self._far_seen <= self.cfg.open_hold),
         }
