@@ -220,7 +220,8 @@ def sweep(
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command line: ``--scenario NAME --seeds 0-99 [--noise-scale X] [--followers N] [--set k=v ...]``."""
+    """Command line: ``--scenario NAME --seeds 0-99 [--noise-scale X] [--followers N] [--mirror]
+    [--jitter POSITION_M HEADING_DEG] [--set k=v ...]``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="fujimori2018_large_obstacle")
     ap.add_argument("--seeds", default="0-29", help="a-b (inclusive) or comma list")
@@ -230,6 +231,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="NavigatorConfig overrides k=v (followers and leader; may repeat)")
     ap.add_argument("--followers", type=int, default=None, help="1 to 4 followers (Fujimori wedge)")
     ap.add_argument("--mirror", action="store_true", help="mirror the obstacles about L's path")
+    ap.add_argument("--jitter", type=float, nargs=2, metavar=("POSITION_M", "HEADING_DEG"), default=None,
+                    help="start jitter: uniform position offset up to POSITION_M [m] and heading up to HEADING_DEG "
+                         "[deg] per robot (scenario.start_jitter; not for procedural scenarios)")
     ap.add_argument("--progress", action="store_true")
     ap.add_argument("--batch", type=int, default=16, help="worlds per batched core run")
     ap.add_argument("--workers", type=int, default=1, help="processes")
@@ -245,14 +249,16 @@ def main(argv: list[str] | None = None) -> None:
     overrides: dict[str, Any] = {}
     if args.noise_scale is not None:
         overrides["noise_scale"] = args.noise_scale
+    if args.jitter is not None:
+        overrides["start_jitter"] = {"position": args.jitter[0], "heading_deg": args.jitter[1]}
     pp = {args.policy: params, "navigator-leader": params} if params else None
     scenario: Any = args.scenario
     if args.followers is not None or args.mirror:
         scenario = scenario_variant(args.scenario, args.followers, args.mirror)
     result = sweep(scenario, seeds, label=(f"{args.scenario} f={args.followers} mirror={args.mirror} "
-                          f"noise={args.noise_scale} {args.policy} {args.set}"), follower_policy=args.policy,
-                   policy_params=pp, progress=args.progress, batch=args.batch, workers=args.workers,
-                   **overrides)
+                          f"noise={args.noise_scale} jitter={args.jitter} {args.policy} {args.set}"),
+                   follower_policy=args.policy, policy_params=pp, progress=args.progress, batch=args.batch,
+                   workers=args.workers, **overrides)
     print(result.summary())
     for s, o in zip(result.seeds, result.outcomes):
         if not o.success:
