@@ -411,6 +411,19 @@ class NavigatorConfig:
             up P's drift line in the estimate's heading, 4-10 deg off towards F2, and its front corner met F2's
             side at the goal (F1-F2 x4 of seeds 0-19). Rule: 0.2 m raw = 0.5 m centre to centre sideways (sensor
             0.1 m inside the side, F2's half width 0.2 m), 0.045 m more than the design's 0.455 m. 0 = off.
+    4 followers, the tail margin given back (issue 10, branch navmulti3; docs "3-4 followers, round 2") [RECON]:
+        nr_tail_side_see: [m] on the last N-r leg from the tail, while the side sonar towards the column (the
+            90 deg transducer) reads less than this, it sees the first choice (F2) beside me, and P's
+            ``nr_tail_margin`` is re-laid from that reading: P lies reading - ``nr_tail_side_clear`` towards
+            the column from me, between the design slot and the slot + the margin (either way). The margin
+            is for the approach past F2 from the tail's poor estimate, not for the final slot: with it F1
+            ended 0.11-0.14 m outside its slot and N-f cannot close that behind a stopped leader (final F1-F4
+            pair errors 0.21-0.24 m, 9 of seeds 0-59). Rule: 0.45 m = the design's raw side reading 0.155 m
+            + the margin 0.25 m + the side clear's 0.045 m. N-r counts P as reached by the part given back
+            sooner (the rest may be out of reach of a unicycle that is level with P). 0 = off.
+        nr_tail_fit_cut: [rad] while part of the margin is given back, the last leg may cut towards the column by
+            this (not ``nr_cut_angle``). Rule: a Pioneer's front corner (0.225 m ahead) turned by it moves
+            0.225 sin(0.2) = 0.045 m sideways, the side clear's room beyond the design gap.
     Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
     width") [RECON]. ``final_longitudinal_gain`` and ``open_close_rate`` are on by default; ``leader_pass`` is
     OFF by default since the merge: with the other branches' start rules it fired in jittered packaged starts
@@ -607,6 +620,9 @@ class NavigatorConfig:
     nr_tail_via: float = 0.6
     nr_tail_gap_stop: float = 0.1
     nr_tail_side_clear: float = 0.2
+    # 4 followers, tail margin given back by the side sonar (issue 10, branch navmulti3; docs "3-4 followers, round 2")
+    nr_tail_side_see: float = 0.45
+    nr_tail_fit_cut: float = 0.2
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
     leader_pass: bool = False
     leader_pass_trigger: float = 2.5
@@ -737,6 +753,7 @@ class NavigatorConfig:
             "chain_turn_radius",
             "chain_calibration_time",
             "chain_line_extra", "nr_tail_margin", "nr_tail_via", "nr_tail_gap_stop", "nr_tail_side_clear",
+            "nr_tail_side_see", "nr_tail_fit_cut",
         )
         for name in positive:
             value = getattr(self, name)

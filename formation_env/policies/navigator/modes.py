@@ -169,6 +169,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._free_side = 1.0
         self._tail_extra = 0.0  # [s] extra Wait of a Form Change behind the tail of a column (reform)
         self._tail_line = False  # the Form Change lined up behind the tail of a column, not its first choice
+        self._tail_shift: np.ndarray | None = None  # [m] N-r's tail margin in P, unit vector outwards (reform)
+        self._tail_kept = 0.0  # [m] the part of that margin still in P (reform._tail_fit)
         self._chain = False  # the Form Change lined up behind the own (second-rank) leader (reform)
         self._ranges = np.full(self.angles.size, float(packet.range_max))
         self._detected = np.zeros(self.angles.size, dtype=bool)

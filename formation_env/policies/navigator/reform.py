@@ -183,10 +183,14 @@ class FormChangeMixin:
         # beside the Line leader, nr_design_slot False: Eq. 7's lateral distance d_f1, the design's
         if abs(rel[1]) >= abs(rel[0]) and not self.cfg.nr_design_slot:
             rel = np.array([rel[0], math.copysign(max(abs(rel[1]), d_f), rel[1])])  # longitudinal offset
+        c, s = math.cos(self._design_heading(pose)), math.sin(self._design_heading(pose))
+        self._tail_shift, self._tail_kept = None, 0.0
         if self._tail_line and self.cfg.nr_tail_margin > 0.0 and abs(rel[1]) > 1e-6:  # P farther out (navmulti2):
             # the tail's own tracking error (F4 beside F2) adds to the 5.5 cm design gap between me and F2
-            rel = np.array([rel[0], rel[1] + math.copysign(self.cfg.nr_tail_margin, rel[1])])
-        c, s = math.cos(self._design_heading(pose)), math.sin(self._design_heading(pose))
+            out = math.copysign(1.0, rel[1])
+            rel = np.array([rel[0], rel[1] + out * self.cfg.nr_tail_margin])
+            self._tail_shift = np.array([-s * out, c * out])  # outwards, world frame (_tail_fit gives it back)
+            self._tail_kept = self.cfg.nr_tail_margin
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
 
     def _design_heading(self, pose: np.ndarray) -> float:
@@ -292,7 +296,10 @@ class FormChangeMixin:
             self.est.move_predict()
         dist = float(np.hypot(*(rec.target - pose[:2])))
         along = float(np.dot(rec.target - pose[:2], [math.cos(rec.theta_p), math.sin(rec.theta_p)]))
-        abreast = rec.via_offset is None and along <= cfg.nr_reach_distance and dist <= cfg.nr_abreast_reach
+        reach = cfg.nr_abreast_reach
+        if self._tail_shift is not None and cfg.nr_tail_side_see > 0.0:  # (navmulti3) the margin given back by
+            reach += cfg.nr_tail_margin - self._tail_kept  # the side sonar: closed if the drive up the line allows
+        abreast = rec.via_offset is None and along <= cfg.nr_reach_distance and dist <= reach
         if dist <= cfg.nr_reach_distance or abreast or t - rec.start >= cfg.nr_timeout:
             st.reconstruction = None
             self._reconstructed = True
@@ -322,13 +329,18 @@ class FormChangeMixin:
             if cfg.nr_approach_angle > 0.0 and rec.via_offset is None:  # last leg: join P's drift line [RECON]
                 bearing = approach.line_bearing(pose, aim, rec.theta_p, cfg.nr_lookahead, cfg.nr_approach_angle)
             u = np.array([math.cos(rec.theta_p), math.sin(rec.theta_p)])
+            cut = cfg.nr_cut_angle
+            if self._tail_fit(pose, rec):  # (navmulti3) P re-laid by the side sonar: a wider cut towards it
+                cut = max(cut, cfg.nr_tail_fit_cut)
+                aim = rec.target
+                bearing = approach.line_bearing(pose, aim, rec.theta_p, cfg.nr_lookahead, cfg.nr_approach_angle)
             if rec.via_offset is None and rec.line_leader is not None and cfg.nr_cut_angle > 0.0:
                 # last leg: never cut towards the old Line leader by more than nr_cut_angle [RECON]
                 off = rec.line_leader[:2] - pose[:2]
                 side = 1.0 if float(u[0] * off[1] - u[1] * off[0]) > 0 else -1.0
                 if bearing is None:
                     bearing = math.atan2(aim[1] - pose[1], aim[0] - pose[0])
-                bearing = approach.clamped_bearing(bearing, rec.theta_p, side, cfg.nr_cut_angle)
+                bearing = approach.clamped_bearing(bearing, rec.theta_p, side, cut)
             v, w = approach.approach_command(pose, aim, cfg.v_max, cfg.nr_gain_heading, bearing)
             if rec.via_offset is None:  # arrive at P at its own speed, not at v_max [RECON]
                 drift = cfg.v0 * float(np.clip(rec.drift_left / cfg.final_radius, 0.0, 1.0))
@@ -370,6 +382,30 @@ class FormChangeMixin:
                         v = min(v, cfg.v0 * max(0.0, (r - cfg.nr_tail_gap_stop) / span))
             return v, float(np.clip(w, -cfg.omega_avoid, cfg.omega_avoid))
         return None
+
+    def _tail_fit(self, pose: np.ndarray, rec: Reconstruction) -> bool:
+        """(navmulti3) On the last N-r leg from the tail, while the side sonar towards the column (|phi| >= 60 deg,
+        the 90 deg transducer) sees the first choice beside me (reading r < ``nr_tail_side_see``), P's margin
+        is re-laid from that reading: P lies r - ``nr_tail_side_clear`` [m] towards the column from me, kept
+        between the design slot and the slot + ``nr_tail_margin`` (either way: an oblique echo of the first
+        choice's rear corner reads long, the side beside me reads true). True while less than the whole margin
+        is kept (the cut towards the column may then be ``nr_tail_fit_cut``, and N-r counts P as reached by
+        that much sooner)."""
+        cfg = self.cfg
+        shift = self._tail_shift
+        if shift is None or cfg.nr_tail_side_see <= 0.0 or rec.via_offset is not None:
+            return False
+        inward = -shift
+        side = 1.0 if float(np.cos(rec.theta_p) * inward[1] - np.sin(rec.theta_p) * inward[0]) > 0 else -1.0
+        beside = side * self.angles >= math.radians(60.0)
+        if beside.any():
+            r = float(np.min(self._ranges[beside]))
+            if r < cfg.nr_tail_side_see:
+                spare = r - cfg.nr_tail_side_clear - float(np.dot(rec.target - pose[:2], inward))
+                kept = float(np.clip(self._tail_kept - spare, 0.0, cfg.nr_tail_margin))
+                rec.target = rec.target + (self._tail_kept - kept) * inward
+                self._tail_kept = kept
+        return self._tail_kept < cfg.nr_tail_margin - 1e-9
 
     # ------------------------------------------------------------- requests
     def pop_request(self) -> FormationChange | None:
