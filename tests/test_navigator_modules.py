@@ -402,7 +402,7 @@ def test_line_slot_clearance_must_be_non_negative() -> None:
 
 
 @pytest.mark.parametrize("name", ["chain_line_extra", "nr_tail_margin", "nr_tail_via", "nr_tail_gap_stop",
-                                  "nr_tail_side_clear"])
+                                  "nr_tail_side_clear", "nr_tail_side_see", "nr_tail_fit_cut"])
 def test_wedge_round_2_lengths_must_be_non_negative(name: str) -> None:
     with pytest.raises(ConfigError, match=rf"{name} = -0.05: must be a finite number >= 0"):
         NavigatorConfig(**{name: -0.05})

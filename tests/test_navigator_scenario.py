@@ -193,6 +193,25 @@ def test_4_followers_line_up_behind_the_tail_and_reconstruct() -> None:
     assert wins >= 2
 
 
+def test_4_followers_tail_margin_is_given_back_beside_the_first_choice() -> None:
+    """Wedge of 4, seeds 3 and 18 (final F1-F4 pair errors 0.21 / 0.22 m with the whole ``nr_tail_margin`` kept):
+    with the margin re-laid from F1's side sonar beside F2 (``nr_tail_side_see``) F1 ends closer to its slot,
+    the F1-F4 pair error shrinks by >= 0.02 m on each and both succeed (measured 20/20 over seeds 0-19, 39/40 over
+    the held-out 20-59; 51/60 before)."""
+    off = {"nr_tail_side_see": 0.0}
+    for seed in (3, 18):
+        errors = []
+        for params in ({}, off):
+            res = formation_env.run_episode(scenario_variant(n_followers=4), "navigator",
+                                            leader_policy="navigator-leader", seed=seed,
+                                            policy_params={"navigator": params} if params else None)
+            i, j = res.log.agents.index("follower_0"), res.log.agents.index("follower_3")
+            errors.append(abs(float(res.log.pair_error[-1, i, j])))
+            if not params:
+                assert judge(res).success, (seed, judge(res).cause)
+        assert errors[0] <= errors[1] - 0.02, (seed, errors)
+
+
 def test_random_large_obstacle_family_runs() -> None:
     seen = set()
     for seed in range(3):
