@@ -279,14 +279,10 @@ class LeaderNavigator:
             return True
         left, right, rear = self._formation_extent()
         m = self.cfg.leader_pass_margin + 0.5 * self.cfg.leader_map_cell
-        g = np.asarray(goal, dtype=np.float64) - pose[:2]
-        dist = float(np.hypot(g[0], g[1]))
-        if dist < 1e-6:
+        frame = _goal_frame(occ, pose, goal)
+        if frame is None:
             return True
-        u = g / dist
-        d = occ - pose[:2]
-        along = d[:, 0] * u[0] + d[:, 1] * u[1]
-        lateral = -d[:, 0] * u[1] + d[:, 1] * u[0]
+        along, lateral, dist = frame
         hit = (along > -rear) & (along < dist) & (lateral > -right - m) & (lateral < left + m)
         return not bool(hit.any())
 
@@ -302,16 +298,12 @@ class LeaderNavigator:
         +-15 deg, not that it is in L's way."""
         if occ.size == 0:
             return False
-        g = np.asarray(goal, dtype=np.float64) - pose[:2]
-        dist = float(np.hypot(g[0], g[1]))
-        if dist < 1e-6:
+        frame = _goal_frame(occ, pose, goal)
+        if frame is None:
             return False
-        u = g / dist
-        d = occ - pose[:2]
-        along = d[:, 0] * u[0] + d[:, 1] * u[1]
-        lateral = np.abs(-d[:, 0] * u[1] + d[:, 1] * u[0])
+        along, lateral, dist = frame
         ahead = min(self.cfg.leader_pass_trigger, dist)
-        return bool(np.any((along > 0.0) & (along < ahead) & (lateral < self.cfg.leader_pass_body)))
+        return bool(np.any((along > 0.0) & (along < ahead) & (np.abs(lateral) < self.cfg.leader_pass_body)))
 
     def _pass_step(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
                    goal: np.ndarray) -> tuple[float, float] | None:
@@ -465,3 +457,15 @@ class LeaderNavigator:
             "v_cmd": float(self.command[0]),
             "omega_cmd": float(self.command[1]),
         }
+
+
+def _goal_frame(occ: np.ndarray, pose: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Map cells ``occ`` (K, 2) [m] in the frame of the straight line from L (``pose``) to its goal: distance
+    along it and to its left [m], with the goal's distance [m]; ``None`` when L is at its goal."""
+    g = np.asarray(goal, dtype=np.float64) - pose[:2]
+    dist = float(np.hypot(g[0], g[1]))
+    if dist < 1e-6:
+        return None
+    u = g / dist
+    d = occ - pose[:2]
+    return d[:, 0] * u[0] + d[:, 1] * u[1], -d[:, 0] * u[1] + d[:, 1] * u[0], dist

@@ -32,15 +32,7 @@ def _plain(a: object) -> bool:
 def _check_angles(angles: np.ndarray) -> np.ndarray:
     if _plain(angles) and angles.size and _k.strictly_decreasing(angles):
         return angles  # type: ignore[return-value]
-    angles = np.asarray(angles, dtype=np.float64)
-    if angles.ndim != 1 or angles.size == 0:
-        raise ConfigError(f"sonar_angles: expected a non-empty 1-D array, got shape {angles.shape}")
-    if angles.size > 1 and not np.all(np.diff(angles) < 0):
-        raise ConfigError(
-            f"sonar_angles = {np.degrees(angles).round(1).tolist()} deg: must strictly decrease "
-            "with the index (index 0 = leftmost)"
-        )
-    return angles
+    return _reference()._check_angles(angles)  # any other input: the reference's conversion and errors
 
 
 def centre_ranges(
