@@ -13,6 +13,7 @@ from formation_env.errors import ConfigError
 from formation_env.formation_change import change_events
 from formation_env.policies import Policy, make
 from formation_env.policies.batched import BatchedReckerLaws, is_batchable
+from formation_env.policies.navigator.batched_leader import BatchedLeaderNavigator, split_batchable
 from formation_env.types import FormationChange, SensorPacket
 
 if TYPE_CHECKING:
@@ -222,9 +223,11 @@ def run_episode(
         record_frames: collect rgb frames every ``frame_every`` steps.
         on_step: called with the number of steps taken after each step (progress bars).
         batched: run the ``cartesian``, ``l-psi`` and ``trajectory-leader`` robots through the compiled laws
-            (:class:`~formation_env.policies.batched.BatchedReckerLaws`, B = 1; the same commands and
-            status as the per-world policies, tested). ``False`` steps the per-world policy objects
-            (the readable reference).
+            (:class:`~formation_env.policies.batched.BatchedReckerLaws`, B = 1) and a ``navigator-leader`` on
+            its default path through the compiled leader
+            (:class:`~formation_env.policies.navigator.batched_leader.BatchedLeaderNavigator`; with an
+            off-by-default leader switch on it stays per world); the same commands and status as the
+            per-world policies, tested. ``False`` steps the per-world policy objects (the readable reference).
         **overrides: validated scenario overrides (``max_cycles``, ``pose_source``, ...).
 
     Returns:
@@ -286,15 +289,20 @@ def run_episode(
     fast = {i: controllers[a] for i, a in enumerate(agents)
             if batched and is_batchable(controllers[a]) and id(controllers[a]) not in shared}
     recker = BatchedReckerLaws(env.params, fast, 1) if fast else None
-    fast_agents = recker.agents if recker is not None else []
+    leading = split_batchable(controllers, agents) if batched else {}
+    navlead = BatchedLeaderNavigator(env.params, leading, 1) if leading else None
+    fast_agents = (recker.agents if recker is not None else []) + (navlead.agents if navlead is not None else [])
     scripted = [a for a in agents if not isinstance(controllers[a], ModelPolicy) and a not in fast_agents]
     polled = [a for a in agents if a not in fast_agents]  # the batched laws never request a Form Change
     fast_status: dict[str, dict[str, Any]] = {}
     while env.agents:
         actions = {a: controllers[a].act(packets[a]) for a in scripted}
         if recker is not None:
-            actions.update(zip(fast_agents, recker.act(env.world)[0]))
+            actions.update(zip(recker.agents, recker.act(env.world)[0]))
             fast_status = recker.status(0)
+        if navlead is not None:
+            actions.update(zip(navlead.agents, navlead.act(env.world)[0]))
+            fast_status = {**fast_status, **navlead.status(0)}
         for model, driven in models.values():
             acts = model.act_observations(np.stack([obs[a] for a in driven]))
             actions.update(zip(driven, acts))

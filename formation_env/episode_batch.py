@@ -5,8 +5,9 @@
 returns, but steps the B = len(seeds) worlds together through one
 :func:`formation_env.world.step_world` per control step and the Recker laws (``cartesian``,
 ``l-psi``, ``trajectory-leader``) through one compiled kernel call
-(:class:`~formation_env.policies.batched.BatchedReckerLaws`). Other scripted policies run per
-world from their sensor packets, as in ``run_episode``.
+(:class:`~formation_env.policies.batched.BatchedReckerLaws`), and a ``navigator-leader`` on its default
+path through another (:class:`~formation_env.policies.navigator.batched_leader.BatchedLeaderNavigator`).
+Other scripted policies run per world from their sensor packets, as in ``run_episode``.
 
 Exactness. A per-seed episode draws every random number from ``default_rng(seed)``. Here world b
 gets its own ``default_rng(seeds[b])``: it is reset alone (``reset_world(params, rng_b, 1)``) and
@@ -41,6 +42,7 @@ from formation_env.errors import ConfigError
 from formation_env.formation_change import change_events, request_formation_changes
 from formation_env.observations import build_packets
 from formation_env.policies.batched import BatchedReckerLaws, is_batchable
+from formation_env.policies.navigator.batched_leader import BatchedLeaderNavigator, split_batchable
 from formation_env.validation import validate_seed
 from formation_env.world import WorldState, compile_world, reset_world, step_world
 
@@ -131,6 +133,7 @@ def run_episodes(
     log_fields: Collection[str] | None = None,
     status: bool = False,
     on_step: Callable[[int], None] | None = None,
+    batched: bool = True,
     **overrides: Any,
 ) -> list[EpisodeResult]:
     """Run ``run_episode(scenario, policies, seed=s, ...)`` for every ``s`` in ``seeds`` as one batch.
@@ -145,6 +148,9 @@ def run_episodes(
         status: also log every robot's ``status()`` per step (``log.status``; default off, it is
             one dict per robot, world and step).
         on_step: called with the number of batch steps taken after each step.
+        batched: as in ``run_episode``: the Recker laws and a default-path ``navigator-leader`` run through
+            their compiled batched forms (one kernel call for all worlds); ``False`` steps every policy per
+            world (the readable reference; the same results, tested).
 
     Returns:
         One :class:`~formation_env.episode.EpisodeResult` per seed (no frames), in ``seeds`` order.
@@ -170,9 +176,12 @@ def run_episodes(
     pp = dict(policy_params or {})
     n_worlds, n = len(seeds), len(agents)
     controllers = [{a: build_policy(chosen[a], a, pp, params) for a in agents} for _ in range(n_worlds)]
-    fast = {i: controllers[0][a] for i, a in enumerate(agents) if is_batchable(controllers[0][a])}
+    fast = {i: controllers[0][a] for i, a in enumerate(agents) if batched and is_batchable(controllers[0][a])}
     laws = BatchedReckerLaws(params, fast, n_worlds) if fast else None
-    looped = [a for a in agents if laws is None or a not in laws.agents]
+    leading = split_batchable(controllers[0], agents) if batched else {}
+    navlead = BatchedLeaderNavigator(params, leading, n_worlds) if leading else None
+    compiled = (laws.agents if laws is not None else []) + (navlead.agents if navlead is not None else [])
+    looped = [a for a in agents if a not in compiled]
     looped_index = [agents.index(a) for a in looped]
 
     generators = [np.random.default_rng(s) for s in seeds]
@@ -216,9 +225,13 @@ def run_episodes(
                     full[b, i] = controllers[b][a].act(packets[a])
         if laws is not None:
             full[:, laws.robots] = laws.act(state)
+        if navlead is not None:
+            full[:, navlead.robots] = navlead.act(state)
         if status:
             for b in live:
                 fast_status = laws.status(int(b)) if laws is not None else {}
+                if navlead is not None:
+                    fast_status = {**fast_status, **navlead.status(int(b))}
                 status_log[b].append({a: fast_status[a] if a in fast_status else controllers[b][a].status()
                                       for a in agents})
         prev = state

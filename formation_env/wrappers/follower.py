@@ -17,6 +17,7 @@ from formation_env.overrides import check_override_keywords
 from formation_env.pettingzoo_env import PRIVILEGED_INFO_KEYS
 from formation_env.policies import Policy
 from formation_env.policies.batched import BatchedReckerLaws, is_batchable
+from formation_env.policies.navigator.batched_leader import BatchedLeaderNavigator, split_batchable
 from formation_env.world import WorldParams
 from formation_env.wrappers.common import PolicySpec, ScenarioLike, episode_success
 
@@ -95,7 +96,12 @@ class FollowerEnv(gymnasium.Env):
         fast = {self.agents.index(a): c for a, c in self.controllers.items()
                 if is_batchable(c) and sum(d is c for d in self.controllers.values()) == 1}
         self._batched = BatchedReckerLaws(self.env.params, fast, 1) if fast else None
-        self._looped = [a for a in self.scripted if self._batched is None or a not in self._batched.agents]
+        # a navigator-leader partner on its default path runs through the compiled leader (B = 1)
+        leading = split_batchable(self.controllers, self.agents)
+        self._leaders = BatchedLeaderNavigator(self.env.params, leading, 1) if leading else None
+        compiled = (self._batched.agents if self._batched is not None else []) + (
+            self._leaders.agents if self._leaders is not None else [])
+        self._looped = [a for a in self.scripted if a not in compiled]
         self._policy_rng: np.random.Generator | None = None
         self._packets: dict[str, Any] | None = None
 
@@ -119,6 +125,8 @@ class FollowerEnv(gymnasium.Env):
                 self.controllers[a].reset(packets[a], np.random.default_rng(int(seeds[k])))
         if self._batched is not None:
             self._batched.reset()
+        if self._leaders is not None:
+            self._leaders.reset()
         self._packets = packets
         return obs[self.agent], self._info(infos[self.agent], packets)
 
@@ -128,6 +136,8 @@ class FollowerEnv(gymnasium.Env):
         actions = {a: self.controllers[a].act(self._packets[a]) for a in self._looped}
         if self._batched is not None:
             actions.update(zip(self._batched.agents, self._batched.act(self.env.world)[0]))
+        if self._leaders is not None:
+            actions.update(zip(self._leaders.agents, self._leaders.act(self.env.world)[0]))
         actions[self.agent] = action
         obs, rew, term, trunc, infos = self.env.step(actions)
         if self.env.agents:

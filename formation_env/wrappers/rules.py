@@ -13,6 +13,12 @@ from formation_env.errors import ConfigError
 from formation_env.observations import build_packets
 from formation_env.policies import Policy
 from formation_env.policies.batched import BatchedReckerLaws
+from formation_env.policies.navigator.batched_leader import (
+    BATCHED_LEADER_NAME,
+    BatchedLeaderNavigator,
+    leader_batchable,
+    require_batchable,
+)
 from formation_env.types import FormationChange
 from formation_env.world import WorldParams, WorldState, reference_states
 
@@ -104,9 +110,12 @@ VECTORISED_RULES: dict[str, Callable[[Any], Rule]] = {
 }
 
 #: Stateful policies with a batched form: every agent with one of these names is stepped by one
-#: :class:`~formation_env.policies.batched.BatchedReckerLaws` (one compiled kernel call for all of
-#: them, memory per world, reset with the world).
-STATEFUL_RULES: tuple[str, ...] = ("cartesian", "l-psi")
+#: :class:`~formation_env.policies.batched.BatchedReckerLaws` (``cartesian``, ``l-psi``) or one
+#: :class:`~formation_env.policies.navigator.batched_leader.BatchedLeaderNavigator` (``navigator-leader``
+#: on its default path: with an off-by-default leader switch on, ``"auto"`` steps it per world and
+#: ``"vectorised"`` refuses it by name), one compiled kernel call for all of them, memory per world, reset
+#: with the world.
+STATEFUL_RULES: tuple[str, ...] = ("cartesian", "l-psi", BATCHED_LEADER_NAME)
 
 
 class ScriptedAgents:
@@ -117,8 +126,10 @@ class ScriptedAgents:
         specs: agent id -> registered policy name (or ``"idle"``: zero action).
         policy_params: keyword arguments per agent id or per policy name.
         mode: ``"auto"`` (vectorised rule where :data:`VECTORISED_RULES` or :data:`STATEFUL_RULES`
-            has one, else per world),
-            ``"vectorised"`` (raise if a policy has no rule) or ``"per_world"`` (always the loop).
+            has one, else per world; a ``navigator-leader`` with an off-by-default switch on, see
+            :func:`~formation_env.policies.navigator.batched_leader.unsupported_fields`, runs per world),
+            ``"vectorised"`` (raise if a policy has no rule, naming such a leader switch) or
+            ``"per_world"`` (always the loop).
         num_worlds: B.
 
     The per-world path keeps one policy object per (world, agent), builds the worlds' sensor
@@ -143,6 +154,7 @@ class ScriptedAgents:
         self.rules: dict[str, Rule] = {}
         self.per_world: dict[str, list[Policy]] = {}
         stateful: dict[int, Policy] = {}
+        leaders: dict[int, Policy] = {}
         for a in self.agents:
             name = specs[a]
             if not isinstance(name, str):
@@ -154,9 +166,13 @@ class ScriptedAgents:
                 self.rules[a] = _idle_rule(None)
                 continue
             probe = build_policy(name, a, self.policy_params, params)  # validates name and parameters
+            if mode == "vectorised" and name == BATCHED_LEADER_NAME:
+                require_batchable(probe, a)  # an off-by-default leader switch on: refused, named
             if mode != "per_world" and name in VECTORISED_RULES:
                 self.rules[a] = VECTORISED_RULES[name](probe)
-            elif mode != "per_world" and name in STATEFUL_RULES:
+            elif mode != "per_world" and name == BATCHED_LEADER_NAME and leader_batchable(probe):
+                leaders[params.agents.index(a)] = probe
+            elif mode != "per_world" and name in STATEFUL_RULES and name != BATCHED_LEADER_NAME:
                 stateful[params.agents.index(a)] = probe
             elif mode == "vectorised":
                 raise ConfigError(
@@ -170,6 +186,8 @@ class ScriptedAgents:
                 ]
         self.stateful = BatchedReckerLaws(params, stateful, num_worlds) if stateful else None
         self._stateful_cols = [self.agents.index(a) for a in self.stateful.agents] if self.stateful else []
+        self.leaders = BatchedLeaderNavigator(params, leaders, num_worlds) if leaders else None
+        self._leader_cols = [self.agents.index(a) for a in self.leaders.agents] if self.leaders else []
 
     @property
     def uses_loop(self) -> bool:
@@ -190,6 +208,8 @@ class ScriptedAgents:
         """
         if self.stateful is not None:
             self.stateful.reset(worlds)
+        if self.leaders is not None:
+            self.leaders.reset(worlds)
         if not self.per_world:
             return
         agents = list(self.params.agents)
@@ -207,6 +227,8 @@ class ScriptedAgents:
                 out[:, k] = self.rules[a](self.params, state, int(self.index[k]))
         if self.stateful is not None:
             out[:, self._stateful_cols] = self.stateful.act(state)
+        if self.leaders is not None:
+            out[:, self._leader_cols] = self.leaders.act(state)
         if self.per_world:
             cols = [self.agents.index(a) for a in self.per_world]
             for b in range(state.batch):
