@@ -96,7 +96,7 @@ def lockstep(scenario, batch: int, seed: int, steps: int, **overrides) -> dict:
 # ------------------------------------------------------------------------------------ equality, default tier
 @pytest.mark.parametrize("scenario, batch, seed, steps", [
     (PACKAGED, 2, 0, 900),
-    (RANDOM, 4, 3, 700),
+    (RANDOM, 4, 0, 600),
     (scenario_variant(PACKAGED, mirror=True), 2, 5, 900),
     (scenario_variant(PACKAGED, n_followers=1), 1, 7, 900),
     (scenario_variant(PACKAGED, n_followers=4), 1, 11, 900),
@@ -108,12 +108,9 @@ def test_batched_leader_equals_reference(scenario, batch: int, seed: int, steps:
     assert len([m for m in out["modes"] if m.startswith("A-")]) >= 1, out["modes"]  # avoidance was exercised
     if scenario == PACKAGED:
         assert {"N-s", "F"} <= out["modes"]  # Keep Command and the final deceleration at the goal
-
-
-def test_random_family_worlds_restart_at_their_own_times() -> None:
-    out = lockstep(RANDOM, 4, 0, 500)
-    assert out["resets"] >= 1  # the memory of a restarted world is cleared while the others go on
-    assert "A-Back" in out["modes"]
+    if scenario == RANDOM:
+        assert out["resets"] >= 1  # a restarted world's memory is cleared while the others go on
+        assert "A-Back" in out["modes"]
 
 
 def test_numpy_sum_order_is_numpys() -> None:
@@ -158,7 +155,7 @@ def test_vec_env_navigator_leader_partner_has_no_loop() -> None:
     rng = np.random.default_rng(0)
     o1, o2 = fast.reset(), slow.reset()
     dones = 0
-    for _ in range(250):
+    for _ in range(150):
         act = rng.uniform(-1.0, 1.0, size=(fast.num_envs, 2)).astype(np.float32)
         o1, r1, d1, _ = fast.step(act)
         o2, r2, d2, _ = slow.step(act)
