@@ -20,6 +20,12 @@ One run measures, each case next to the core stepped with zero actions at the sa
     the success rate; the packaged episode is also timed on the navigator's pure-NumPy reference
     (``fastpath.use_reference``) for the before/after ratio. The navigator's per-step sonar, estimate,
     echo and avoidance arithmetic is compiled; its mode machine still steps per world in Python.
+(5) ``FormationVecEnv`` with 16 worlds of ``fujimori2018_large_obstacle``, the followers learning and the
+    ``navigator-leader`` as scripted partner (the Fujimori PPO setup, ``baselines/configs/fujimori_ppo.yaml``;
+    compiled batched leader, ``BatchedLeaderNavigator``), against the same VecEnv with every robot learning
+    (random actions for the learners in both). Target: partner / all-learning >= 0.5 (env-steps/s). The
+    per-world path (``scripted="per_world"``: one ``LeaderNavigator`` per world in a Python loop) is printed
+    beside it.
 
 Method: ``time.perf_counter``; (1) and (2) interleave their repetitions (scripted, core, scripted, ...)
 and keep the best of each, so a slow phase of a shared machine hits both alike; ratios are taken
@@ -31,6 +37,7 @@ Usage::
     python baselines/bench_scripted.py --quick        # shorter (1), (2); (3) with 20 seeds
     python baselines/bench_scripted.py --skip-seeds   # without (3)
     python baselines/bench_scripted.py --only-navigator --nav-worlds 200   # just (4), 200 worlds
+    python baselines/bench_scripted.py --only-vec-leader                  # just (5)
 """
 
 from __future__ import annotations
@@ -112,6 +119,27 @@ def case_vec(steps: int, reps: int) -> list[tuple[str, float, float]]:
         scripted_s, all_s = best_of([vec_rate(partners, steps, rng), vec_rate(learn_all, steps, rng)], reps)
         rows.append((law, 16 * steps / scripted_s, 16 * steps / all_s))
     return rows
+
+
+def case_vec_leader(steps: int, reps: int) -> tuple[float, float, float, float]:
+    """(partner, all-learning, per-world partner, idle leader) env-steps/s of case (5), interleaved."""
+    from formation_env.wrappers import FormationVecEnv
+
+    scenario = "fujimori2018_large_obstacle"
+    rng = np.random.default_rng(0)
+    learn_all = FormationVecEnv(scenario, num_worlds=16, learning_agents="all", seed=0)
+    partner = FormationVecEnv(scenario, num_worlds=16, learning_agents="followers", leader_policy="navigator-leader",
+                              seed=0)
+    looped = FormationVecEnv(scenario, num_worlds=16, learning_agents="followers", leader_policy="navigator-leader",
+                             scripted="per_world", seed=0)
+    idle = FormationVecEnv(scenario, num_worlds=16, learning_agents="followers", leader_policy="idle", seed=0)
+    assert not partner.scripted.uses_loop and looped.scripted.uses_loop
+    for venv in (learn_all, partner, looped, idle):
+        venv.reset()
+        vec_rate(venv, 3, rng)()
+    best = best_of([vec_rate(partner, steps, rng), vec_rate(learn_all, steps, rng), vec_rate(looped, steps, rng),
+                    vec_rate(idle, steps, rng)], reps)
+    return tuple(16 * steps / b for b in best)  # type: ignore[return-value]
 
 
 def _core_worlds(args: tuple[int, int]) -> float:
@@ -198,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-navigator", action="store_true", help="skip case (4)")
     ap.add_argument("--only-navigator", action="store_true", help="run case (4) only")
     ap.add_argument("--nav-worlds", type=int, default=1000, help="random-family worlds of case (4)")
+    ap.add_argument("--only-vec-leader", action="store_true", help="run case (5) only")
     args = ap.parse_args(argv)
     if args.nav_worlds < 1:
         raise SystemExit(f"--nav-worlds = {args.nav_worlds}: must be >= 1")
@@ -205,6 +234,9 @@ def main(argv: list[str] | None = None) -> int:
     print_machine(machine_info())
     print("note: the machine is shared with other jobs; ratios compare cases measured in the same run\n")
 
+    if args.only_vec_leader:
+        run_vec_leader(reps, vec_steps)
+        return 0
     if not args.only_navigator:
         run_laws(args, steps, reps, vec_steps)
     if not args.skip_navigator:
@@ -218,7 +250,22 @@ def main(argv: list[str] | None = None) -> int:
         wall, result = case_navigator_worlds(args.nav_worlds)
         print(f"sweep of {args.nav_worlds} worlds (batches of 50, 2 workers): {wall:.1f} s; target <= 120 s")
         print(result.summary())  # type: ignore[attr-defined]
+    if not args.only_navigator:
+        run_vec_leader(reps, vec_steps)
     return 0
+
+
+def run_vec_leader(reps: int, vec_steps: int) -> None:
+    """Case (5): the navigator-leader as a FormationVecEnv partner."""
+    print(f"\n== (5) FormationVecEnv, 16 worlds of fujimori2018_large_obstacle, followers learning, navigator-leader "
+          f"partner, {vec_steps} steps (best of {reps}, interleaved) ==")
+    partner, learn, looped, idle = case_vec_leader(vec_steps, reps)
+    print(f"{'leader':<30} {'env-steps/s':>12} {'/ all-learning':>15} {'target':>7}")
+    print(f"{'navigator-leader, batched':<30} {partner:12,.0f} {partner / learn:15.2f} {'>= 0.5':>7}")
+    print(f"{'navigator-leader, per-world':<30} {looped:12,.0f} {looped / learn:15.2f}")
+    print(f"{'idle (zero action, no cost)':<30} {idle:12,.0f} {idle / learn:15.2f}")
+    print(f"{'learning (all robots learn)':<30} {learn:12,.0f} {1.0:15.2f}")
+    print(f"batched / per-world: {partner / looped:.1f}x; batched / idle leader: {partner / idle:.2f}")
 
 
 def run_laws(args: argparse.Namespace, steps: int, reps: int, vec_steps: int) -> None:
