@@ -121,18 +121,18 @@ def case_vec(steps: int, reps: int) -> list[tuple[str, float, float]]:
     return rows
 
 
-def case_vec_leader(steps: int, reps: int) -> tuple[float, float, float, float]:
+def case_vec_leader(steps: int, reps: int, **overrides: object) -> tuple[float, float, float, float]:
     """(partner, all-learning, per-world partner, idle leader) env-steps/s of case (5), interleaved."""
     from formation_env.wrappers import FormationVecEnv
 
     scenario = "fujimori2018_large_obstacle"
     rng = np.random.default_rng(0)
-    learn_all = FormationVecEnv(scenario, num_worlds=16, learning_agents="all", seed=0)
-    partner = FormationVecEnv(scenario, num_worlds=16, learning_agents="followers", leader_policy="navigator-leader",
-                              seed=0)
-    looped = FormationVecEnv(scenario, num_worlds=16, learning_agents="followers", leader_policy="navigator-leader",
-                             scripted="per_world", seed=0)
-    idle = FormationVecEnv(scenario, num_worlds=16, learning_agents="followers", leader_policy="idle", seed=0)
+    kw: dict = dict(num_worlds=16, seed=0, **overrides)
+    learn_all = FormationVecEnv(scenario, learning_agents="all", **kw)
+    partner = FormationVecEnv(scenario, learning_agents="followers", leader_policy="navigator-leader", **kw)
+    looped = FormationVecEnv(scenario, learning_agents="followers", leader_policy="navigator-leader",
+                             scripted="per_world", **kw)
+    idle = FormationVecEnv(scenario, learning_agents="followers", leader_policy="idle", **kw)
     assert not partner.scripted.uses_loop and looped.scripted.uses_loop
     for venv in (learn_all, partner, looped, idle):
         venv.reset()
@@ -259,13 +259,17 @@ def run_vec_leader(reps: int, vec_steps: int) -> None:
     """Case (5): the navigator-leader as a FormationVecEnv partner."""
     print(f"\n== (5) FormationVecEnv, 16 worlds of fujimori2018_large_obstacle, followers learning, navigator-leader "
           f"partner, {vec_steps} steps (best of {reps}, interleaved) ==")
-    partner, learn, looped, idle = case_vec_leader(vec_steps, reps)
-    print(f"{'leader':<30} {'env-steps/s':>12} {'/ all-learning':>15} {'target':>7}")
-    print(f"{'navigator-leader, batched':<30} {partner:12,.0f} {partner / learn:15.2f} {'>= 0.5':>7}")
-    print(f"{'navigator-leader, per-world':<30} {looped:12,.0f} {looped / learn:15.2f}")
-    print(f"{'idle (zero action, no cost)':<30} {idle:12,.0f} {idle / learn:15.2f}")
-    print(f"{'learning (all robots learn)':<30} {learn:12,.0f} {1.0:15.2f}")
-    print(f"batched / per-world: {partner / looped:.1f}x; batched / idle leader: {partner / idle:.2f}")
+    for title, overrides in (("as trained (a collision ends the episode: random learners reset often)", {}),
+                             ("collision='count' (no resets within the steps: the leader's own per-step cost)",
+                              {"collision": "count"})):
+        partner, learn, looped, idle = case_vec_leader(vec_steps, reps, **overrides)
+        print(f"-- {title}")
+        print(f"{'leader':<30} {'env-steps/s':>12} {'/ all-learning':>15} {'target':>7}")
+        print(f"{'navigator-leader, batched':<30} {partner:12,.0f} {partner / learn:15.2f} {'>= 0.5':>7}")
+        print(f"{'navigator-leader, per-world':<30} {looped:12,.0f} {looped / learn:15.2f}")
+        print(f"{'idle (zero action, no cost)':<30} {idle:12,.0f} {idle / learn:15.2f}")
+        print(f"{'learning (all robots learn)':<30} {learn:12,.0f} {1.0:15.2f}")
+        print(f"batched / per-world: {partner / looped:.1f}x; batched / idle leader: {partner / idle:.2f}")
 
 
 def run_laws(args: argparse.Namespace, steps: int, reps: int, vec_steps: int) -> None:
