@@ -1,7 +1,7 @@
 # (b) Two followers that see only their sonars and their own odometry (no communication, no goal)
 # keep the Fujimori et al. (2018) Triangle behind the navigator-leader past the large obstacle.
-# One shared PPO policy (both followers learn); the leader runs the scripted navigator-leader in
-# the per-world Python loop (it has no vectorised rule). Compare with the navigator followers on the same
+# One shared PPO policy (both followers learn); the leader runs the scripted navigator-leader (batched
+# over the worlds since branch navleadvec; the shipped models were trained with the per-world loop). Compare with the navigator followers on the same
 # held-out episodes (baselines/evaluate.py --scripted navigator); see docs/rl.md, section 7 (b).
 #
 # STAGE 2: a fine-tune of stage 1 (baselines/configs/fujimori_ppo_stage1.yaml, 3 M steps, shipped as
