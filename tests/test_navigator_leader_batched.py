@@ -45,38 +45,43 @@ SWITCH_VALUES = {"leader_corridor": 0.6, "leader_pass": True, "leader_no_back": 
                  "leader_ramp_time": 2.0, "leader_track_heading": 0.1}
 
 
-def lockstep(scenario, batch: int, seed: int, steps: int, **overrides) -> dict:
-    """Drive ``batch`` worlds with per-world navigator followers and leaders; compare the batched leader at
-    every step. Returns counters (steps compared, resets, modes seen, worst command / distance error)."""
+def lockstep(scenario, batch: int, seed: int, steps: int, leaders: tuple[str, ...] = ("leader_0",),
+             policy_params: dict | None = None, **overrides) -> dict:
+    """Drive ``batch`` worlds with per-world navigator followers and ``navigator-leader`` robots (``leaders``);
+    compare the batched leader at every step. Returns counters (steps compared, resets, modes seen, worst
+    command / distance error)."""
     benv = BatchedFormationEnv(scenario, num_worlds=batch, auto_reset=True, **overrides)
     benv.reset(seed=seed)
     p = benv.params
-    lead = p.agents[0]
-    specs = {a: ("navigator-leader" if a == lead else "navigator") for a in p.agents}
-    ref = ScriptedAgents(p, specs, {}, "per_world", batch)
+    pp = dict(policy_params or {})
+    specs = {a: ("navigator-leader" if a in leaders else "navigator") for a in p.agents}
+    ref = ScriptedAgents(p, specs, pp, "per_world", batch)
     rng = np.random.default_rng([seed, 1])
     ref.reset(benv.state, np.arange(batch), rng)
-    fast = BatchedLeaderNavigator(p, {0: make("navigator-leader")}, batch)
-    col = ref.agents.index(lead)
+    fast = BatchedLeaderNavigator(p, {p.agents.index(a): make("navigator-leader", **pp.get(a, {}))
+                                      for a in leaders}, batch)
+    assert fast.agents == [a for a in p.agents if a in leaders]
+    cols = [ref.agents.index(a) for a in fast.agents]
     worst, resets, modes, compared = 0.0, 0, set(), 0
     for k in range(steps):
         state = benv.state
         actions = ref.act(state)
         got = fast.act(state)
-        np.testing.assert_array_equal(got[:, 0], actions[:, col], err_msg=f"step {k}")
+        np.testing.assert_array_equal(got, actions[:, cols], err_msg=f"step {k}")
         for b in range(batch):
-            want = ref.per_world[lead][b].status()
-            have = fast.status(b)[lead]
-            assert want.keys() == have.keys()
-            for key, value in want.items():
-                if isinstance(value, float):
-                    assert (math.isnan(value) and math.isnan(have[key])) or abs(value - have[key]) <= 1e-9, \
-                        (k, b, key, value, have[key])
-                    if math.isfinite(value):
-                        worst = max(worst, abs(value - have[key]))
-                else:
-                    assert value == have[key], (k, b, key, value, have[key])
-            modes.add(want["mode"])
+            for lead in fast.agents:
+                want = ref.per_world[lead][b].status()
+                have = fast.status(b)[lead]
+                assert want.keys() == have.keys()
+                for key, value in want.items():
+                    if isinstance(value, float):
+                        assert (math.isnan(value) and math.isnan(have[key])) or abs(value - have[key]) <= 1e-9, \
+                            (k, b, lead, key, value, have[key])
+                        if math.isfinite(value):
+                            worst = max(worst, abs(value - have[key]))
+                    else:
+                        assert value == have[key], (k, b, lead, key, value, have[key])
+                modes.add(want["mode"])
             compared += 1
         full = np.zeros((batch, p.n_robots, 2))
         full[:, ref.index] = actions
@@ -111,6 +116,18 @@ def test_batched_leader_equals_reference(scenario, batch: int, seed: int, steps:
     if scenario == RANDOM:
         assert out["resets"] >= 1  # a restarted world's memory is cleared while the others go on
         assert "A-Back" in out["modes"]
+
+
+def test_two_leader_robots_with_their_own_settings() -> None:
+    """K = 2 robots run the leader, each with other values of the transcribed fields (settings rows per robot,
+    Keep Command off for one)."""
+    pp = {"leader_0": {"leader_omega": 0.08, "leader_detect_front": 0.6, "back_distance": 0.2, "keep_time": 2.0,
+                       "back_time": 1.0, "final_radius": 0.8, "leader_heading_gain": 1.5},
+          "follower_0": {"use_keep_command": False, "leader_omega": 0.1, "leader_detect_side": 0.1, "k_side": 5.0,
+                         "v_back": 0.08}}
+    out = lockstep(PACKAGED, 2, 21, 400, leaders=("leader_0", "follower_0"), policy_params=pp)
+    assert out["compared"] == 2 * 400
+    assert len([m for m in out["modes"] if m.startswith("A-")]) >= 2, out["modes"]
 
 
 def test_numpy_sum_order_is_numpys() -> None:
