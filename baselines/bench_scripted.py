@@ -19,7 +19,9 @@ One run measures, each case next to the core stepped with zero actions at the sa
     the navigator sweep (batched core runs of 50 worlds, 2 worker processes; target <= 2 minutes), with
     the success rate; the packaged episode is also timed on the navigator's pure-NumPy reference
     (``fastpath.use_reference``) for the before/after ratio. The navigator's per-step sonar, estimate,
-    echo and avoidance arithmetic is compiled; its mode machine still steps per world in Python.
+    echo and avoidance arithmetic is compiled; its mode machine still steps per world in Python. The
+    ``navigator-leader`` runs batched (``BatchedLeaderNavigator``); the episode with the per-world leader
+    (``batched=False``) is printed beside it.
 (5) ``FormationVecEnv`` with 16 worlds of ``fujimori2018_large_obstacle``, the followers learning and the
     ``navigator-leader`` as scripted partner (the Fujimori PPO setup, ``baselines/configs/fujimori_ppo.yaml``;
     compiled batched leader, ``BatchedLeaderNavigator``), against the same VecEnv with every robot learning
@@ -190,9 +192,10 @@ def core_episode_of(scenario: str, steps: int) -> None:
         env.step(zero)
 
 
-def case_navigator_episode(reps: int) -> tuple[float, float, float, int]:
+def case_navigator_episode(reps: int) -> tuple[float, float, float, float, int]:
     """(navigator episode [s], the same on the pure-NumPy reference [s], core alone for the same steps [s],
-    steps) on the packaged Fujimori world, interleaved."""
+    the episode with the per-world leader (``batched=False``) [s], steps) on the packaged Fujimori world,
+    interleaved."""
     import formation_env
     from formation_env.policies.navigator import fastpath
 
@@ -200,13 +203,14 @@ def case_navigator_episode(reps: int) -> tuple[float, float, float, int]:
     res = formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=0)
     steps = len(res.log.actions)
 
-    def episode(reference: bool) -> None:
+    def episode(reference: bool, batched: bool = True) -> None:
         with fastpath.use_reference(reference):
-            formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=0)
+            formation_env.run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=0,
+                                      batched=batched)
 
-    nav, ref, core = best_of([lambda: episode(False), lambda: episode(True),
-                              lambda: core_episode_of(scenario, steps)], reps)
-    return nav, ref, core, steps
+    nav, ref, core, looped = best_of([lambda: episode(False), lambda: episode(True),
+                                      lambda: core_episode_of(scenario, steps), lambda: episode(False, False)], reps)
+    return nav, ref, core, looped, steps
 
 
 def case_navigator_worlds(worlds: int, workers: int = 2) -> tuple[float, object]:
@@ -242,9 +246,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_navigator:
         print(f"\n== (4) navigator, B = 1 episode (best of {reps}, interleaved) and {args.nav_worlds} random-family "
               "worlds ==")
-        nav, ref, core, n_steps = case_navigator_episode(reps)
+        nav, ref, core, looped, n_steps = case_navigator_episode(reps)
         print(f"run_episode navigator, fujimori2018_large_obstacle seed 0, {n_steps} steps: {nav:.3f} s; core alone "
               f"{core:.3f} s; ratio {nav / core:.2f}; target <= 2")
+        print(f"  the same with the per-world navigator-leader (batched=False): {looped:.3f} s; ratio "
+              f"{looped / core:.2f}")
         print(f"  the same on the pure-NumPy reference (fastpath.use_reference): {ref:.3f} s; ratio {ref / core:.2f}; "
               f"fast path / reference {nav / ref:.2f}")
         wall, result = case_navigator_worlds(args.nav_worlds)
