@@ -118,6 +118,12 @@ def test_batched_leader_equals_reference(scenario, batch: int, seed: int, steps:
         assert "A-Back" in out["modes"]
 
 
+def test_without_a_goal() -> None:
+    """No goal in the packets: N-f drives straight at v0, nothing is filtered by the goal distance."""
+    out = lockstep(PACKAGED, 1, 4, 400, task={"goal": None})
+    assert "F" not in out["modes"] and len([m for m in out["modes"] if m.startswith("A-")]) >= 1, out["modes"]
+
+
 def test_two_leader_robots_with_their_own_settings() -> None:
     """K = 2 robots run the leader, each with other values of the transcribed fields (settings rows per robot,
     Keep Command off for one)."""
