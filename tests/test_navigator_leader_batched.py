@@ -232,6 +232,15 @@ def test_untranscribed_switch_is_refused_by_name(field: str) -> None:
     assert split_batchable({"leader_0": policy}, ["leader_0"]) == {}  # run_episode steps it per world
 
 
+def test_run_episode_with_a_switch_on_steps_the_leader_per_world() -> None:
+    kw = dict(leader_policy="navigator-leader", seed=1, max_cycles=300,
+              policy_params={"navigator-leader": {"leader_no_back": True, "leader_open_speed": 0.2}})
+    auto = formation_env.run_episode(RANDOM, "navigator", **kw)
+    slow = formation_env.run_episode(RANDOM, "navigator", batched=False, **kw)
+    np.testing.assert_array_equal(auto.log.actions, slow.log.actions)
+    assert max(st["leader_0"]["v_cmd"] for st in auto.log.status) == pytest.approx(0.2)  # the switch acts
+
+
 def test_switches_are_off_by_default() -> None:
     assert unsupported_fields(make("navigator-leader").config) == []
     assert set(SWITCH_VALUES) == set(SWITCHES)

@@ -14,8 +14,8 @@ Three ways to train on the same core, all with the reward of :mod:`formation_env
   ``episode`` (return, length) and ``metrics`` (MDE/MAX summary) in the rows' infos.
   Non-learning agents are driven by a **vectorised scripted rule** when one exists for their
   policy (``trajectory-leader``, ``goal-seeker``, ``idle``: see :data:`VECTORISED_RULES`; the
-  stateful ``cartesian`` and ``l-psi`` followers: :data:`STATEFUL_RULES`, one compiled kernel call
-  for all of them with their memory per world), else by
+  stateful ``cartesian`` and ``l-psi`` followers and the ``navigator-leader`` on its default path:
+  :data:`STATEFUL_RULES`, one compiled kernel call for all of them with their memory per world), else by
   one scripted :class:`~formation_env.policies.Policy` per world and agent, stepped in a Python
   loop over worlds (``scripted="per_world"``). That loop builds the worlds' sensor packets every
   step (0.03-0.12 ms per world on one core) and runs the policies (``navigator-leader`` about
