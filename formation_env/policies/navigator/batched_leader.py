@@ -17,6 +17,10 @@ then steps that leader per world, an explicit batched mode raises :class:`~forma
 naming the field. The fields in :data:`SWITCH_FIELDS` are read by the reference only while their switch is
 on, so with the switch off they change nothing there and nothing here. The leader reads only its own packet
 (its pose estimate, sonar readings, the time, its shape code, the goal): no ground truth.
+
+A :class:`NavigatorLeaderPolicy` *instance* handed to ``run_episode`` / ``FollowerEnv`` is batched as well (its
+config is read; the object itself is not stepped, so its ``core`` keeps its reset state), as the Recker laws'
+instances are; ``run_episode(..., batched=False)`` steps the object itself. A subclass is never batched.
 Units: m, rad, s.
 """
 
