@@ -623,6 +623,11 @@ class NavigatorConfig:
     # 4 followers, tail margin given back by the side sonar (issue 10, branch navmulti3; docs "3-4 followers, round 2")
     nr_tail_side_see: float = 0.45
     nr_tail_fit_cut: float = 0.2
+    # mirrored world with 3-4 followers (issue 10, branch navmirror4; docs "Mirrored world with 3-4 followers")
+    nr_tail_body_gate: bool = True
+    nr_tail_via_clear: float = 0.6
+    nr_tail_settle_time: float = 5.0
+    nr_tail_settle_angle: float = math.radians(7.5)
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
     leader_pass: bool = False
     leader_pass_trigger: float = 2.5

@@ -30,6 +30,7 @@ frozen outside N-f. Units: m, rad, s.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -172,6 +173,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._tail_shift: np.ndarray | None = None  # [m] N-r's tail margin in P, unit vector outwards (reform)
         self._tail_kept = 0.0  # [m] the part of that margin still in P (reform._tail_fit)
         self._chain = False  # the Form Change lined up behind the own (second-rank) leader (reform)
+        self._course: deque[tuple[float, float, float]] = deque()  # (t, x, y) own dead-reckoned track (reform)
         self._ranges = np.full(self.angles.size, float(packet.range_max))
         self._detected = np.zeros(self.angles.size, dtype=bool)
         self._time = float(packet.time)
@@ -292,6 +294,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
                                                               cfg.detect_floor)
         self._ranges = ranges
         self._time = t
+        self._track_course(t, pose)  # own course made good (reform: is a tail's Line settled?)
         previous_flag = st.flag
 
         # --- obstacle detection (tracking sonars excluded unless clearly short of the leader)
@@ -310,8 +313,10 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             rel = rec.line_leader[:2] - pose[:2]
             d_o = float(np.hypot(rel[0], rel[1]))
             g_o = float(wrap_angle(math.atan2(rel[1], rel[0]) - pose[2]))
-            raw_o = sonar.predicted_readings(d_o, g_o, self.angles, self.positions, self.half_cone,
-                                             cfg.echo_depth + cfg.shadow_margin)  # its estimate is only predicted
+            # its estimate is only predicted; from the tail of a column it is also laid out from a Line 0.6 m behind,
+            # up to a gate off sideways (navmirror4: the tail's rear corner seen in a side cone turned F2 into it)
+            body = cfg.echo_depth + cfg.shadow_margin + (cfg.gate if self._tail_line and cfg.nr_tail_body_gate else 0.0)
+            raw_o = sonar.predicted_readings(d_o, g_o, self.angles, self.positions, self.half_cone, body)
             near_o = np.isfinite(raw_o) | (np.abs(wrap_angle(self.angles - g_o)) <= cfg.exclude_half_width)
             raw_o = np.where(np.isfinite(raw_o), raw_o, d_o - self.along - cfg.echo_depth)
             leader_raw = np.where(near_o & tracking, np.minimum(leader_raw, raw_o), np.where(near_o, raw_o, leader_raw))

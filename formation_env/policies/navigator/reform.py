@@ -56,6 +56,47 @@ class Reconstruction:
     via_offset: np.ndarray | None = None  # [m] Q = P + this: first leg (a side step), None once reached
 
 
+def settle_fraction(start: np.ndarray, end: np.ndarray, heading: float, angle: float) -> float:
+    """0..1 (navmirror4): the course made good from ``start`` to ``end`` [m] against ``heading`` [rad]: 0 while it is
+    within ``angle`` [rad] of it (the follower drove straight in its Line leader's track), rising linearly to 1 at
+    2 ``angle``; 1 when it has not moved (no course to judge by). Side-free: only |course - heading| enters.
+    Measured at N-r start from the tail: the unmirrored 4-wedge's F1 (behind F4) was still 17-27 deg off over the
+    last 5 s (it had just driven sideways into F4's track; the tail estimate's heading then 2-9 deg off, P 0.05-0.22 m
+    towards F2), the mirrored 3-wedge's F2 (behind F3 for 10 s) within 7 deg (P within 0.1 m, either way)."""
+    d = np.asarray(end, dtype=np.float64)[:2] - np.asarray(start, dtype=np.float64)[:2]
+    if float(np.hypot(*d)) < 1e-3 or angle <= 0.0:
+        return 1.0
+    dev = abs(float(wrap_angle(math.atan2(d[1], d[0]) - heading)))
+    return float(np.clip(dev / angle - 1.0, 0.0, 1.0))
+
+
+def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance [m] from ``point`` to the segment from ``a`` to ``b``."""
+    ab = np.asarray(b, dtype=np.float64) - a
+    n2 = float(ab @ ab)
+    k = 0.0 if n2 <= 0.0 else float(np.clip((np.asarray(point) - a) @ ab / n2, 0.0, 1.0))
+    return float(np.hypot(*(np.asarray(point) - (a + k * ab))))
+
+
+def tail_via_offset(position: np.ndarray, target: np.ndarray, theta_p: float, tail: np.ndarray, via: float,
+                    clearance: float, step: float = 0.05) -> np.ndarray:
+    """Q - P [m] for N-r from the tail of a column (navmirror4): Q lies ``via`` [m] straight behind P along the
+    drift ``theta_p`` [rad], or farther back, as little as needed for the straight line from ``position`` to Q to
+    pass the tail's estimate ``tail`` at least ``clearance`` [m] away (``nr_pass_clearance``: two half widths and a
+    margin), and never behind the follower's own place along the drift (there Q is a pure side step). The same rule
+    for either side: only the geometry enters. In the unmirrored 4-wedge (F1 behind F4) Q 0.6 m behind P clears F4 by
+    0.55 m; in the mirrored 3-wedge (F2 behind F3) P is 0.64 m ahead of the tail, Q 0.6 m behind it lies abreast of F3
+    and the line to it passes 0.47 m from F3's centre: F2's side met F3's rear corner (7 of seeds 0-9)."""
+    u = np.array([math.cos(theta_p), math.sin(theta_p)])
+    pos = np.asarray(position, dtype=np.float64)[:2]
+    target = np.asarray(target, dtype=np.float64)[:2]
+    s_max = max(via, float((target - pos) @ u))  # Q level with the follower: a side step
+    s = via
+    while s < s_max and _segment_distance(np.asarray(tail, dtype=np.float64)[:2], pos, target - s * u) < clearance:
+        s = min(s + step, s_max)
+    return -s * u
+
+
 class FormChangeMixin:
     """Form Change, Position Approach and the request/answer exchange with the env.
 
@@ -186,12 +227,35 @@ class FormChangeMixin:
         c, s = math.cos(self._design_heading(pose)), math.sin(self._design_heading(pose))
         self._tail_shift, self._tail_kept = None, 0.0
         if self._tail_line and self.cfg.nr_tail_margin > 0.0 and abs(rel[1]) > 1e-6:  # P farther out (navmulti2):
-            # the tail's own tracking error (F4 beside F2) adds to the 5.5 cm design gap between me and F2
+            # the tail's own tracking error (F4 beside F2) adds to the 5.5 cm design gap between me and F2;
+            # navmirror4: as much of the margin as the Line is not settled in the tail's track
+            margin = self.cfg.nr_tail_margin * self._tail_unsettled(pose)
             out = math.copysign(1.0, rel[1])
-            rel = np.array([rel[0], rel[1] + out * self.cfg.nr_tail_margin])
+            rel = np.array([rel[0], rel[1] + out * margin])
             self._tail_shift = np.array([-s * out, c * out])  # outwards, world frame (_tail_fit gives it back)
-            self._tail_kept = self.cfg.nr_tail_margin
+            self._tail_kept = margin
         return self.est.position + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+
+    def _track_course(self, t: float, pose: np.ndarray) -> None:
+        """Keep the own dead-reckoned positions of the last ``nr_tail_settle_time`` [s] (navmirror4)."""
+        window = self.cfg.nr_tail_settle_time
+        if window <= 0.0:
+            return
+        self._course.append((t, float(pose[0]), float(pose[1])))
+        while self._course and self._course[0][0] < t - window - 1e-9:
+            self._course.popleft()
+
+    def _tail_unsettled(self, pose: np.ndarray) -> float:
+        """0..1: how far the follower in Line behind the tail is from settled in the tail's track at t_k3
+        (:func:`settle_fraction` of its course made good over ``nr_tail_settle_time`` against the tail estimate's
+        heading); 1 without a course window (``nr_tail_settle_time`` = 0, the margin as in navmulti2) [RECON]."""
+        cfg = self.cfg
+        if cfg.nr_tail_settle_time <= 0.0 or len(self._course) < 2:
+            return 1.0
+        t0, x0, y0 = self._course[0]
+        if self._course[-1][0] - t0 < 0.5 * cfg.nr_tail_settle_time:
+            return 1.0
+        return settle_fraction(np.array([x0, y0]), pose[:2], float(self.est.theta), cfg.nr_tail_settle_angle)
 
     def _design_heading(self, pose: np.ndarray) -> float:
         """Heading [rad] of the formation frame in which the design's slot offsets are laid out at t_k3:
@@ -245,7 +309,13 @@ class FormChangeMixin:
         if self._tail_line and cfg.nr_tail_via > 0.0 and float(np.hypot(*seg)) > 0:  # (navmulti2)
             # from the tail of the other column: first to Q straight behind P, then up P's drift line (as from Line
             # behind the neighbour beside P); the straight line crosses that neighbour's rear
-            via = -cfg.nr_tail_via * np.array([math.cos(theta_p), math.sin(theta_p)])
+            tail = line_leader[:2].copy()
+            gap = self._line_gap(self._ranges)  # the front sonars measure the tail's range straight ahead
+            span = float(np.hypot(*(tail - pose[:2])))
+            if gap is not None and 0.0 < gap < span:
+                tail = pose[:2] + (tail - pose[:2]) * gap / span
+            via = tail_via_offset(pose[:2], target, theta_p, tail, cfg.nr_tail_via,
+                                  max(cfg.nr_pass_clearance, cfg.nr_tail_via_clear))
         st.reconstruction = Reconstruction(target=target, theta_p=theta_p, start=t, drift_left=drift_left,
                                            line_leader=line_leader, via_offset=via)
         st.timers.last_fix = t
