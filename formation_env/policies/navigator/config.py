@@ -625,7 +625,7 @@ class NavigatorConfig:
     nr_tail_fit_cut: float = 0.2
     # mirrored world with 3-4 followers (issue 10, branch navmirror4; docs "Mirrored world with 3-4 followers")
     nr_tail_body_gate: bool = True
-    nr_tail_via_clear: float = 0.6
+    nr_tail_via_clear: float = 0.55
     nr_tail_settle_time: float = 5.0
     nr_tail_settle_angle: float = math.radians(7.5)
     # ---- navrand: random family with 2 followers (formation pass of the leader, docs "Random family") ----
