@@ -424,6 +424,30 @@ class NavigatorConfig:
         nr_tail_fit_cut: [rad] while part of the margin is given back, the last leg may cut towards the column by
             this (not ``nr_cut_angle``). Rule: a Pioneer's front corner (0.225 m ahead) turned by it moves
             0.225 sin(0.2) = 0.045 m sideways, the side clear's room beyond the design gap.
+    Mirrored world with 3-4 followers (issue 10, branch navmirror4; docs "Mirrored world with 3-4 followers")
+    [RECON]. The tail return from the roles and the geometry of the run, the same code for either side:
+        nr_tail_via_clear: [m] from the tail, Q (``nr_tail_via`` straight behind P) moves farther back along the drift,
+            at most to the follower's own place (a side step), until the straight line from the follower to Q passes
+            the tail at least this far from its centre (``reform.tail_via_offset``; the tail's position is the
+            Move-Predicted estimate, brought in to the front sonars' range when they read it shorter). Rule:
+            0.55 m = a Pioneer's corner radius 0.30 + its half width 0.20 + 0.05 m, the tail estimate's longitudinal
+            error at N-r start (2-5 cm measured, both worlds). In the mirrored 3-wedge (F2 behind F3) P is 0.64 m
+            ahead of the tail and Q 0.6 m behind it lay abreast of F3: F2's side met F3's rear corner 3-5 s after
+            its N-r start (7 of seeds 0-9). 0 = Q fixed ``nr_tail_via`` behind P (navmulti2).
+        nr_tail_body_gate: in N-r from the tail, the old Line leader's predicted body (what its cones may read, not an
+            obstacle) is ``gate`` larger: its estimate is laid out from a Line 0.6 m behind it, up to 9 cm off
+            sideways, and F2 turning out from behind F3 read F3's rear corner in its 30 deg cone, took it for an
+            obstacle (A-Left) and turned right, into F3.
+        nr_tail_settle_time, nr_tail_settle_angle: [s], [rad] ``nr_tail_margin`` is kept in full only when the
+            follower is not yet settled in the tail's track: its course made good over the last
+            ``nr_tail_settle_time`` against the tail estimate's heading, 0 of the margin within
+            ``nr_tail_settle_angle``, all of it at twice that (``reform.settle_fraction``). Measured at N-r start:
+            the unmirrored 4-wedge's F1 (just driven sideways into F4's track) 17-27 deg off, the tail estimate's
+            heading 2-9 deg off and P 0.05-0.22 m towards F2 (the margin's reason); the mirrored 3-wedge's F2 (behind
+            F3 for 10 s) within 7 deg, P within 0.1 m either way, and the whole margin left it 0.25-0.35 m outside
+            its slot (final F1-F2 pair errors, the side sonar sees F1 only at the end: F2's slot is 6 cm ahead of
+            F1's). Rule: 7.5 deg = half the 15 deg sonar spacing (the quantum of the estimate's bearing), 5 s =
+            ``wait_time``. 0 = the whole margin always (navmulti2).
     Random family, navrand round 3 (docs "Random family, round 3: the leader passes with the formation's
     width") [RECON]. ``final_longitudinal_gain`` and ``open_close_rate`` are on by default; ``leader_pass`` is
     OFF by default since the merge: with the other branches' start rules it fired in jittered packaged starts
@@ -759,6 +783,7 @@ class NavigatorConfig:
             "chain_calibration_time",
             "chain_line_extra", "nr_tail_margin", "nr_tail_via", "nr_tail_gap_stop", "nr_tail_side_clear",
             "nr_tail_side_see", "nr_tail_fit_cut",
+            "nr_tail_via_clear", "nr_tail_settle_time", "nr_tail_settle_angle",  # navmirror4
         )
         for name in positive:
             value = getattr(self, name)

@@ -308,14 +308,14 @@ class FormChangeMixin:
                 via = pose[:2] - line_leader[:2]  # Q = P + (F1 - F2): beside F1 as P is beside F2
         if self._tail_line and cfg.nr_tail_via > 0.0 and float(np.hypot(*seg)) > 0:  # (navmulti2)
             # from the tail of the other column: first to Q straight behind P, then up P's drift line (as from Line
-            # behind the neighbour beside P); the straight line crosses that neighbour's rear
+            # behind the neighbour beside P); the straight line crosses that neighbour's rear. navmirror4: Q farther
+            # back where the line to it would graze the tail itself (P far ahead of the tail: the mirrored 3-wedge)
             tail = line_leader[:2].copy()
             gap = self._line_gap(self._ranges)  # the front sonars measure the tail's range straight ahead
             span = float(np.hypot(*(tail - pose[:2])))
             if gap is not None and 0.0 < gap < span:
                 tail = pose[:2] + (tail - pose[:2]) * gap / span
-            via = tail_via_offset(pose[:2], target, theta_p, tail, cfg.nr_tail_via,
-                                  max(cfg.nr_pass_clearance, cfg.nr_tail_via_clear))
+            via = tail_via_offset(pose[:2], target, theta_p, tail, cfg.nr_tail_via, cfg.nr_tail_via_clear)
         st.reconstruction = Reconstruction(target=target, theta_p=theta_p, start=t, drift_left=drift_left,
                                            line_leader=line_leader, via_offset=via)
         st.timers.last_fix = t
