@@ -55,6 +55,7 @@ DEFAULTS: dict[str, Any] = {
     "policy_features": "none",
     "target_reward": {"weight": 0.0, "scale": 0.1},
     "formation_bonus": {"weight": 0.0, "tolerance": PAIR_TOLERANCE, "span": 1.0},
+    "late_formation": {"weight": 0.0, "tolerance": PAIR_TOLERANCE, "span": 1.0},
     "lr_schedule": "constant",
     "frame_stack": 1,
     "init_model": None,
@@ -126,18 +127,22 @@ def _check_target_reward(cfg: Mapping[str, Any]) -> None:
         raise ConfigError(f"config.target_reward needs view 'native', got view {cfg['view']!r}")
 
 
-def _check_formation_bonus(cfg: Mapping[str, Any]) -> None:
-    fb = cfg["formation_bonus"]
+def _check_formation_bonus(cfg: Mapping[str, Any], field: str = "formation_bonus") -> None:
+    """``config.formation_bonus`` or ``config.late_formation`` (``field``): {weight, tolerance, span}."""
+    fb = cfg[field]
+    if not isinstance(fb, Mapping):
+        raise ConfigError(f"config.{field} must be a mapping {{weight, tolerance, span}}, got {fb!r}")
     bad = sorted(set(fb) - {"weight", "tolerance", "span"})
     if bad:
-        raise ConfigError(f"unknown config.formation_bonus key(s) {bad}; valid: ['span', 'tolerance', 'weight']")
-    for key, rule, ok in (("weight", ">= 0", lambda v: v >= 0), ("tolerance", ">= 0 [m]", lambda v: v >= 0),
-                          ("span", "> 0 [m]", lambda v: v > 0)):
+        raise ConfigError(f"unknown config.{field} key(s) {bad}; valid: ['span', 'tolerance', 'weight']")
+    unit = " [1/s]" if field == "late_formation" else ""
+    for key, rule, ok in (("weight", f">= 0{unit}", lambda v: v >= 0),
+                          ("tolerance", ">= 0 [m]", lambda v: v >= 0), ("span", "> 0 [m]", lambda v: v > 0)):
         v = fb[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not ok(v):
-            raise ConfigError(f"config.formation_bonus.{key} must be a finite number {rule}, got {v!r}")
+            raise ConfigError(f"config.{field}.{key} must be a finite number {rule}, got {v!r}")
     if fb["weight"] > 0 and cfg["view"] != "native":
-        raise ConfigError(f"config.formation_bonus needs view 'native', got view {cfg['view']!r}")
+        raise ConfigError(f"config.{field} needs view 'native', got view {cfg['view']!r}")
 
 
 def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[str, Any]:
@@ -183,6 +188,7 @@ def load_config(source: str | Path | Mapping[str, Any], **changes: Any) -> dict[
     _check_eval(cfg)
     _check_target_reward(cfg)
     _check_formation_bonus(cfg)
+    _check_formation_bonus(cfg, "late_formation")
     init = cfg["init_model"]
     if init is not None and (not isinstance(init, str) or not (ROOT / init).is_file() and not Path(init).is_file()):
         raise ConfigError(f"config.init_model must be null or the path of a saved model file, got {init!r}")

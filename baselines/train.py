@@ -39,6 +39,8 @@ Config keys (defaults in :data:`DEFAULTS`; unknown keys are errors):
                     ``VecFrameStack`` in training, :class:`rl_common.FrameStackModel` in evaluations)
 ``formation_bonus`` ``{weight, tolerance, span}``: a terminal reward for ending a successful episode
                     in formation (``baselines/formation_bonus.py``; training only, ``native`` view)
+``late_formation``  ``{weight [1/s], tolerance, span}``: its dense version, paid every step after the
+                    leader reached its goal on the row's own pair error (same module; training only)
 ``init_model``      null, or a saved model (path; relative paths from the repository root) whose
                     policy weights start the training (a warm start; the optimiser and the
                     exploration noise ``log_std`` start fresh, from ``policy_kwargs.log_std_init``)
@@ -125,6 +127,12 @@ def build_train_env(cfg: Mapping[str, Any], seed: int) -> Any:
             )
             for scenario, ov in worlds
         ]
+        if cfg["late_formation"]["weight"] > 0:  # reads each part's world state, so before concatenation
+            from formation_bonus import late_formation_wrapper
+
+            lf = cfg["late_formation"]
+            parts = [late_formation_wrapper(p, float(lf["weight"]), float(lf["tolerance"]), float(lf["span"]))
+                     for p in parts]
         env = parts[0] if len(parts) == 1 else wrappers.ConcatVecEnv(parts)
     elif view == "supersuit":
         if len(cfg["train_variants"]) != 1:
