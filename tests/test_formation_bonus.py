@@ -1,5 +1,6 @@
-"""The training-only terminal formation bonus (baselines/formation_bonus.py), its config checks, the
-``formation_success`` checkpoint selection and the episode summary's ``final_pair_error``."""
+"""The training-only formation rewards (baselines/formation_bonus.py: the terminal bonus and the dense
+late-formation rate), their config checks, the ``formation_success`` checkpoint selection and the
+episode summary's ``final_pair_error``."""
 
 from __future__ import annotations
 
@@ -17,7 +18,13 @@ if str(BASELINES) not in sys.path:
     sys.path.insert(0, str(BASELINES))
 
 import rl_common  # noqa: E402
-from formation_bonus import formation_bonus, formation_bonus_wrapper  # noqa: E402
+from formation_bonus import (  # noqa: E402
+    formation_bonus,
+    formation_bonus_wrapper,
+    late_formation_reward,
+    late_formation_wrapper,
+    own_pair_error,
+)
 
 
 @pytest.mark.parametrize("final, success, expected", [
@@ -126,3 +133,87 @@ def test_selection_key_ranks_the_navigator_criterion_first():
     assert key(back, "formation_success") < key(survives_off, "formation_success") < key(crash, "formation_success")
     assert key(survives_off, "success") < key(back, "success")
     assert rl_common.load_config({"eval": {"select": "formation_success"}})["eval"]["select"] == "formation_success"
+
+
+# --------------------------------------------------------------------------------------------
+# the dense late-formation rate (config late_formation)
+# --------------------------------------------------------------------------------------------
+def test_late_rate_is_paid_only_after_the_goal_and_falls_over_the_span():
+    err = np.array([[0.05, 0.6], [0.05, 2.0]])
+    got = late_formation_reward(err, np.array([True, False]), 50.0, 0.1, 1.0, 0.1)
+    # world 0: full rate inside 0.1 m, half at 0.5 m beyond it; world 1: leader not at its goal
+    np.testing.assert_allclose(got, [[5.0, 2.5], [0.0, 0.0]])
+    assert late_formation_reward(np.array([[1.1, 3.0]]), np.array([True]), 50.0, 0.1, 1.0, 0.1).tolist() == [[0, 0]]
+
+
+def test_own_pair_error_takes_the_rows_own_pairs():
+    pe = np.zeros((1, 3, 3))
+    pe[0, 0, 1] = pe[0, 1, 0] = 0.3     # leader - follower_0
+    pe[0, 1, 2] = pe[0, 2, 1] = -0.5    # follower_0 - follower_1 (too far apart)
+    pe[0, 0, 2] = pe[0, 2, 0] = 0.1     # leader - follower_1
+    np.testing.assert_allclose(own_pair_error(pe, np.array([1, 2])), [[0.5, 0.5]])
+    pe[0, 1, 2] = pe[0, 2, 1] = 0.0
+    np.testing.assert_allclose(own_pair_error(pe, np.array([1, 2])), [[0.3, 0.1]])
+    np.testing.assert_allclose(own_pair_error(pe, np.array([0])), [[0.3]])
+
+
+def _fujimori_env(goal: list[float], max_cycles: int):
+    from formation_env.wrappers import FormationVecEnv
+
+    env = FormationVecEnv("fujimori2018_large_obstacle", num_worlds=2, leader_policy="navigator-leader",
+                          max_cycles=max_cycles, task={"goal": goal})
+    env.seed(0)
+    env.reset()
+    return env
+
+
+def test_late_wrapper_pays_each_row_on_its_own_error_once_the_leader_is_at_its_goal():
+    """The goal moved onto the leader's start: the late phase starts at the first step. follower_1
+    (the second row of each world) backs off at full speed, so its own error outgrows follower_0's and
+    its rate falls; on the episode's last step the rate comes from the summary (auto-reset replaced the
+    state)."""
+    plain, wrapped = _fujimori_env([0.05, 0.0], 6), late_formation_wrapper(_fujimori_env([0.05, 0.0], 6), 50.0,
+                                                                            0.0, 0.1)
+    actions = np.tile(np.array([[0.0, 0.0], [-1.0, 0.0]], np.float32), (2, 1))
+    for step in range(6):
+        _, r0, d0, infos = plain.step(actions)
+        _, r1, d1, _ = wrapped.step(actions)
+        assert d0.tolist() == d1.tolist()
+        if step < 5:
+            state = plain.benv.state
+            assert state.goal_reached.all()
+            err = own_pair_error(state.pair_error, plain.learn_index).reshape(-1)
+            expected = 50.0 * 0.1 * np.clip(1.0 - err / 0.1, 0.0, 1.0)
+            assert (r1 - r0).tolist() == pytest.approx(expected.tolist(), abs=1e-4)
+    assert err[1] > max(err[0], 0.02)  # follower_1 backed off: its own error is the larger, its rate the lower
+    assert d0.all()
+    final = infos[0]["metrics"]["final_pair_error"]
+    assert (r1 - r0).tolist() == pytest.approx([5.0 * max(0.0, 1.0 - final / 0.1)] * 4, abs=1e-4)
+
+
+def test_late_wrapper_pays_nothing_before_the_goal():
+    plain, wrapped = _fujimori_env([6.0, 0.0], 20), late_formation_wrapper(_fujimori_env([6.0, 0.0], 20), 50.0,
+                                                                             0.1, 1.0)
+    actions = np.zeros((plain.num_envs, 2), np.float32)
+    for _ in range(3):
+        _, r0, _, _ = plain.step(actions)
+        _, r1, _, _ = wrapped.step(actions)
+        assert not plain.benv.state.goal_reached.any()
+        assert r1.tolist() == r0.tolist()
+
+
+@pytest.mark.parametrize("late, message", [
+    ({"weight": -1.0}, r"config.late_formation.weight must be a finite number >= 0 \[1/s\], got -1.0"),
+    ({"span": -0.5}, r"config.late_formation.span must be a finite number > 0 \[m\], got -0.5"),
+    ({"tolerance": "0.1"}, r"config.late_formation.tolerance must be a finite number >= 0 \[m\], got '0.1'"),
+    ({"rate": 1.0}, r"unknown config.late_formation key\(s\) \['rate'\]"),
+    (50.0, r"config.late_formation must be a mapping \{weight, tolerance, span\}, got 50.0"),
+])
+def test_late_formation_config_is_validated(late, message):
+    with pytest.raises(ConfigError, match=message):
+        rl_common.load_config({"late_formation": late})
+
+
+def test_late_formation_needs_the_native_view():
+    with pytest.raises(ConfigError, match=r"config.late_formation needs view 'native', got view 'follower'"):
+        rl_common.load_config({"late_formation": {"weight": 1.0}, "view": "follower"})
