@@ -3,7 +3,8 @@
 For analysis only (docs/rl.md §7 (b)). Runs every ``--model`` deterministically in ``--worlds`` batched
 worlds of training variant ``--variant`` of ``--config`` (for ``fujimori_ppo_stage3_r8.yaml`` variant 3:
 the late-phase worlds, the formation jittered by up to 0.4 m / 20 deg at the end of the course, the
-leader 0.2 m before its goal) from one reset seed, the same worlds for every model, and prints and
+leader 0.2 m before its goal) from one reset seed (``--config`` is the models' training config: its
+``frame_stack`` is applied), the same worlds for every model, and prints and
 writes, per world, the largest |pair distance - nominal| [m] (ground truth, the navigator's criterion
 is <= 0.2 m) at the start and at the listed times [s] (NaN after a world ended), and whether it collided.
 
@@ -28,7 +29,7 @@ for p in (ROOT, Path(__file__).resolve().parent):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from rl_common import load_config, load_model, train_world  # noqa: E402
+from rl_common import FrameStackModel, load_config, load_model, train_world  # noqa: E402
 
 from formation_env.errors import ConfigError  # noqa: E402
 from formation_env.files import atomic_path  # noqa: E402
@@ -49,6 +50,8 @@ def run(cfg: dict, variant: int, path: str, worlds: int, seed: int, times_s: Seq
                           policies=cfg["policies"], leader_policy=cfg["leader_policy"],
                           policy_params=cfg["policy_params"], **ov)
     model = load_model(path, cfg["algo"])
+    if int(cfg["frame_stack"]) > 1:  # the config is the model's own: it stacks as it was trained
+        model = FrameStackModel(model, int(cfg["frame_stack"]))
     env.seed(seed)
     obs = env.reset()
     dt = float(env.params.dt)
