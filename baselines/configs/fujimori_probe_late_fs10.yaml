@@ -2,11 +2,11 @@
 # leader from displaced starts with the followers' own sonar and odometry? Only r8's late-phase worlds
 # (the formation at the end of the course, leader at (5.8, 0) m 0.2 m before its goal, every robot
 # jittered by up to 0.4 m / 20 deg, 30 s) and the late_formation rate of r7/r8 (50 /s, 0.1 m, 1.0 m).
-# fs10 (this file): fujimori_probe_late_fs1.yaml with the last 10 observations stacked (1.0 s of sonar
-# history, every transducer fired 3-4 times) and 600 k steps, against fs1 run to 600 k steps with
-# --set name=fujimori_probe_late_fs1_600k total_steps=600000 (the same budget). The fs1 and fs4 files: the last 4
-# observations stacked (frame_stack 4, 0.4 s of sonar history). Both 300 k steps, seed 0, no periodic
-# validation (the full task is not what they train); checked with baselines/late_phase_check.py.
+# fs10 (this file): fujimori_probe_late_fs1.yaml (memoryless, 300 k steps) with the last 10 observations
+# stacked (1.0 s of sonar history, every transducer fired 3-4 times) and 600 k steps; its like-for-like
+# baseline is fs1 run to the same 600 k steps (--set name=fujimori_probe_late_fs1_600k total_steps=600000).
+# Seed 0, no periodic validation (the full task is not what it trains); checked with
+# baselines/late_phase_check.py.
 # PPO settings: stage 1's (fujimori_ppo_stage1.yaml) except gamma 0.99 and 16 worlds of one variant.
 name: fujimori_probe_late_fs10
 algo: ppo
