@@ -464,6 +464,22 @@ class NavigatorConfig:
         leader_pass_confirm: a pass starts only when a map cell lies in L's own strip (half width
             ``leader_pass_body``) on the straight line to the goal within ``leader_pass_trigger``.
         leader_pass_own: a pass plans L's own corridor only (the obstacle is left to the followers' Form Change).
+    Random family, the leader's pass, branch navpassL (docs "Random family: the leader's pass clears the obstacle")
+    [RECON]; every one OFF by default:
+        leader_pass_replan: while a pass still holds its heading (``leader_pass_delay``), its side and corridor are
+            chosen again at every step (the map fills in during the first sonar cycles; the first step's choice
+            rested on one or two readings).
+        leader_pass_clear: the heading a pass pursues must keep L's own strip (half width ``leader_pass_body``)
+            free of map cells over ``leader_pass_pursuit`` [m]: where the pursuit heading does not, it turns
+            further towards the pass side (up to 90 deg off the line); the straight hold of ``leader_pass_delay``
+            ends as soon as L's own strip ahead is blocked within ``leader_pass_pursuit``.
+        leader_pass_cone: the pass starts only when the cones' readings prove an obstacle in L's own strip (half
+            width ``leader_pass_body``, within ``leader_pass_trigger`` on the line to the goal): an echo at range r
+            lies somewhere on its cone's arc at r, less the parts another cone reads past by more than
+            ``leader_pass_cone_tol`` [m]; the strip is blocked if one front cone's arc lies inside it, or if the
+            echoes of the two front cones cannot both lie on one side of it (one convex obstacle between them
+            crosses it). Rule for the tolerance 0.1 m: three standard deviations of the 1 % range noise at
+            2.5 m (7.5 cm) + L's travel in one sonar cycle at v_max (8 x 40 ms x 0.2 m/s = 6 cm), rounded down.
     Random family, the followers' side (branch navfollow; docs "Random family: the followers' side") [RECON].
     Measured: 41 of the 46 leader-follower contacts of worlds 0-49 come 0.4-0.9 s after the reactive leader's
     A-Back (it stops at the obstacle and backs at 0.05 m/s); the Triangle leaves 3.5 cm between L's rear and F2's
@@ -650,6 +666,11 @@ class NavigatorConfig:
     leader_pass_side: float = 0.0
     leader_pass_confirm: bool = False
     leader_pass_own: bool = False
+    # ---- navpassL: random family, the leader's pass clears the obstacle (docs "Random family: the leader's pass") ----
+    leader_pass_replan: bool = False
+    leader_pass_clear: bool = False
+    leader_pass_cone: bool = False
+    leader_pass_cone_tol: float = 0.1
     # ---- navfollow: random family, 2 followers, the followers side (docs "Random family: the followers yield") ----
     guard_reverse: float = 0.0
     open_leader_strip: float = 0.0
@@ -771,6 +792,11 @@ class NavigatorConfig:
             raise ConfigError(
                 f"NavigatorConfig.leader_pass_side = {self.leader_pass_side!r}: must be -1 (right), 0 (shorter step) "
                 "or 1 (left)"
+            )
+        if not isinstance(self.leader_pass_cone_tol, (int, float)) or not math.isfinite(self.leader_pass_cone_tol) \
+                or self.leader_pass_cone_tol < 0:
+            raise ConfigError(
+                f"NavigatorConfig.leader_pass_cone_tol = {self.leader_pass_cone_tol!r}: must be a finite number >= 0"
             )
         if not isinstance(self.heading_window, int) or self.heading_window < 1:
             raise ConfigError(

@@ -337,17 +337,16 @@ class LeaderNavigator:
                 return None
             if cfg.leader_pass_confirm and not self._own_strip_blocked(occ, pose, goal):
                 return None
-            for scale in self._pass_scales():  # the formation's corridor; where there is no room for it, L's own
-                self.scale = scale
-                lanes = {side: self._push(cells, side, 0.0) for side in (1.0, -1.0)}
-                side = 1.0 if abs(lanes[1.0]) <= abs(lanes[-1.0]) else -1.0
-                if cfg.leader_pass_side != 0.0 and math.isfinite(lanes[math.copysign(1.0, cfg.leader_pass_side)]):
-                    side = math.copysign(1.0, cfg.leader_pass_side)
-                if math.isfinite(lanes[side]):
-                    break
-            if not math.isfinite(lanes[side]):
+            if cfg.leader_pass_cone and not self._cones_block_strip(pose, ranges, goal):
                 return None
-            self.pass_side, self.pass_since, self.lane = side, t, lanes[side]
+            chosen = self._choose_pass(cells)
+            if chosen is None:
+                return None
+            self.pass_side, self.pass_since, self.lane = chosen[0], t, chosen[1]
+        elif cfg.leader_pass_replan and t - self.pass_since < cfg.leader_pass_delay:
+            chosen = self._choose_pass(cells)  # still holding the heading: the map has filled in, choose again
+            if chosen is not None:
+                self.pass_side, self.lane = chosen
         for scale in self._pass_scales():  # what the map needs now (phantom echoes clear up): the formation's first
             self.scale = scale
             lane = self._push(cells, self.pass_side, 0.0)
@@ -367,9 +366,13 @@ class LeaderNavigator:
             return 0.0, self.pass_side * cfg.leader_pass_omega
         cap = cfg.leader_pass_max_heading
         delaying = t - self.pass_since < cfg.leader_pass_delay
+        if delaying and cfg.leader_pass_clear and not self._heading_clear(occ, pose, float(pose[2])):
+            delaying = False  # the obstacle is within the pursuit distance in L's own way: turn now
         if delaying:  # straight on at half speed while the followers open up
             cap = 0.0
         psi = float(np.clip(math.atan2(self.lane - b_l, cfg.leader_pass_pursuit), -cap, cap))
+        if cfg.leader_pass_clear and not delaying:
+            psi = self._clear_psi(occ, pose, phi, psi)
         err = float(wrap_angle(phi + psi - pose[2]))
         omega = float(np.clip(cfg.leader_heading_gain * err, -cfg.leader_pass_omega, cfg.leader_pass_omega))
         self.flag = avoidance.FLAG_FRONT if self.lane != 0.0 else FLAG_NS
@@ -386,6 +389,101 @@ class LeaderNavigator:
         if dist_goal < cfg.final_radius:
             v *= float(np.clip((dist_goal - cfg.final_stop) / (cfg.final_radius - cfg.final_stop), 0.0, 1.0))
         return v, omega
+
+    def _choose_pass(self, cells: np.ndarray) -> tuple[float, float] | None:
+        """(side, lane [m]) of a pass: the formation's corridor where it fits, else L's own (``_pass_scales``); the
+        side needing the shorter step (or ``leader_pass_side`` where feasible); ``self.scale`` is left at the
+        corridor chosen. None: no lane on either side."""
+        cfg = self.cfg
+        for scale in self._pass_scales():  # the formation's corridor; where there is no room for it, L's own
+            self.scale = scale
+            lanes = {side: self._push(cells, side, 0.0) for side in (1.0, -1.0)}
+            side = 1.0 if abs(lanes[1.0]) <= abs(lanes[-1.0]) else -1.0
+            if cfg.leader_pass_side != 0.0 and math.isfinite(lanes[math.copysign(1.0, cfg.leader_pass_side)]):
+                side = math.copysign(1.0, cfg.leader_pass_side)
+            if math.isfinite(lanes[side]):
+                break
+        if not math.isfinite(lanes[side]):
+            return None
+        return side, lanes[side]
+
+    # ------------------------------------------------------------ navpassL: the pass clears the obstacle [RECON]
+    def _heading_clear(self, occ: np.ndarray, pose: np.ndarray, heading: float) -> bool:
+        """Whether no occupied map cell lies in L's own strip (half width ``leader_pass_body`` + half a cell [m])
+        along ``heading`` [rad] from L, between L and ``leader_pass_pursuit`` [m] ahead (``leader_pass_clear``)."""
+        if occ.size == 0:
+            return True
+        cfg = self.cfg
+        u = np.array([math.cos(heading), math.sin(heading)])
+        d = occ - pose[:2]
+        along = d @ u
+        lateral = np.abs(d[:, 0] * u[1] - d[:, 1] * u[0])
+        half = cfg.leader_pass_body + 0.5 * cfg.leader_map_cell
+        return not bool(np.any((along > 0.0) & (along < cfg.leader_pass_pursuit) & (lateral < half)))
+
+    def _clear_psi(self, occ: np.ndarray, pose: np.ndarray, phi: float, psi: float) -> float:
+        """The pursuit heading ``psi`` [rad] (off the start-goal line ``phi``) turned in 5 deg steps towards the pass
+        side until L's own strip along it is free over the pursuit distance (``_heading_clear``), at most 90 deg off
+        the line; the most turned heading where none is free."""
+        step = math.radians(5.0) * self.pass_side
+        limit = 0.5 * math.pi
+        h = psi
+        while abs(h) <= limit + 1e-9:
+            if self._heading_clear(occ, pose, phi + h):
+                return h
+            h += step
+        return math.copysign(limit, self.pass_side)
+
+    def _cones_block_strip(self, pose: np.ndarray, ranges: np.ndarray, goal: np.ndarray) -> bool:
+        """Whether the latest readings prove an obstacle in L's own strip (``leader_pass_cone``): half width
+        ``leader_pass_body`` [m] along the straight line from L to its goal, from L to ``leader_pass_trigger`` [m]
+        ahead (at most the goal). A reading r < range_max puts the echo somewhere on its cone's arc at r; the arc's
+        points that another transducer's cone contains nearer than that transducer's reading by more than
+        ``leader_pass_cone_tol`` [m] are free, the rest are the echo's candidates. Blocked: one front cone's
+        candidates all lie in the strip, or the two front cones' candidates cannot both lie on one side of it (the
+        segment between two echoes of one convex obstacle then crosses the strip)."""
+        cfg = self.cfg
+        g = np.asarray(goal, dtype=np.float64) - pose[:2]
+        dist = float(np.hypot(g[0], g[1]))
+        if dist < 1e-6:
+            return False
+        u = g / dist
+        ahead = min(cfg.leader_pass_trigger, dist)
+        body = cfg.leader_pass_body
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        origins = pose[:2] + self.positions @ np.array([[c, s], [-s, c]])
+        dirs = pose[2] + self.angles
+        offsets = np.linspace(-self.half_cone, self.half_cone, 31)
+        sides: list[tuple[bool, bool]] = []
+        for i in np.flatnonzero(self._front):
+            r = float(ranges[i])
+            if not (r < self.range_max and r < ahead):
+                return False  # a front cone without an echo in reach: the pair test cannot hold
+            b = dirs[i] + offsets
+            pts = origins[i] + r * np.stack([np.cos(b), np.sin(b)], axis=-1)
+            keep = np.ones(len(pts), dtype=bool)
+            for j in range(len(self.angles)):
+                if j == i:
+                    continue
+                d = pts - origins[j]
+                off = np.abs(np.arctan2(d[:, 1], d[:, 0]) - dirs[j])
+                off = np.abs((off + math.pi) % (2.0 * math.pi) - math.pi)
+                nearer = np.hypot(d[:, 0], d[:, 1]) < float(ranges[j]) - cfg.leader_pass_cone_tol
+                keep &= ~((off <= self.half_cone) & nearer)
+            pts = pts[keep]
+            if pts.size == 0:
+                return False  # the readings contradict each other (a specular echo): no proof
+            d = pts - pose[:2]
+            along = d @ u
+            lateral = -d[:, 0] * u[1] + d[:, 1] * u[0]
+            if not bool(np.all((along > 0.0) & (along < ahead))):
+                return False
+            if bool(np.all(np.abs(lateral) < body)):
+                return True
+            sides.append((bool(np.any(lateral >= body)), bool(np.any(lateral <= -body))))
+        if len(sides) != 2:
+            return False
+        return not ((sides[0][0] and sides[1][0]) or (sides[0][1] and sides[1][1]))
 
     def _free_side(self, detected: np.ndarray, ranges: np.ndarray, pose: np.ndarray, goal: np.ndarray | None) -> float:
         """+1 turn left / -1 right: away from the detections' mean bearing (towards the goal on a tie)."""
