@@ -130,3 +130,27 @@ def test_pass_fields_refuse_bad_values() -> None:
         NavigatorConfig(leader_pass_cone_tol=-0.1)
     with pytest.raises(ConfigError, match="leader_pass_cone_tol"):
         NavigatorConfig(leader_pass_cone_tol=float("nan"))
+
+
+_COMBINED = dict(leader_pass=True, leader_open_speed=0.2, open_base=0.07, yield_speed=0.03, guard_reverse=0.06,
+                 follow_reverse_max=0.005)
+
+
+def _leader_obstacle_contacts(worlds: list[int], **params: object) -> list[bool]:
+    """Per random world: whether L touches the obstacle in its first 30 s (contacts counted, not terminating)."""
+    from formation_env.episode_batch import run_episodes
+
+    pp = dict(_COMBINED, **params)
+    results = run_episodes("fujimori2018_large_obstacle_random", "navigator", worlds, leader_policy="navigator-leader",
+                           policy_params={"navigator": pp, "navigator-leader": pp}, log_fields=("time",),
+                           collision="count", max_cycles=300)
+    return [any(e[1] == "leader_0" and "obstacle" in e[2] for e in r.log.events) for r in results]
+
+
+def test_cleared_heading_takes_the_leader_round_near_obstacles() -> None:
+    """Random worlds 5, 11, 27 (near edge 1.2-1.7 m ahead; the combined switch set's L-obstacle failures): the lane
+    pursuit holds a heading that runs along the obstacle's face and L creeps into it in each world; with
+    ``leader_pass_clear`` (and the side chosen again while L holds its heading) L touches it in none."""
+    worlds = [5, 11, 27]
+    assert all(_leader_obstacle_contacts(worlds))
+    assert not any(_leader_obstacle_contacts(worlds, leader_pass_clear=True, leader_pass_replan=True))
