@@ -99,11 +99,11 @@ def test_cone_test_proves_an_obstacle_across_the_strip(seed: int) -> None:
         r = rng.uniform(0.4, 1.0)
         centre = np.array([rng.uniform(1.2, 2.0) + r, rng.uniform(-0.1, 0.1)])
         pose = np.array([0.0, 0.0, math.radians(rng.uniform(-3.0, 3.0))])
-        ranges = _readings(pose, lambda o, d: _circle_hit(o, d, centre, r), rng)
+        ranges = _readings(pose, lambda o, d, c=centre, r=r: _circle_hit(o, d, c, r), rng)
         proved += nav._cones_block_strip(pose, ranges, _GOAL)
         side = rng.choice([-1.0, 1.0])
         beside = np.array([centre[0], side * (0.2 + 0.3 + r + rng.uniform(0.0, 0.3))])
-        ranges = _readings(pose, lambda o, d: _circle_hit(o, d, beside, r), rng)
+        ranges = _readings(pose, lambda o, d, c=beside, r=r: _circle_hit(o, d, c, r), rng)
         assert not nav._cones_block_strip(pose, ranges, _GOAL)
     assert proved >= 0.8 * n, proved
 
