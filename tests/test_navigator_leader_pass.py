@@ -154,3 +154,28 @@ def test_cleared_heading_takes_the_leader_round_near_obstacles() -> None:
     worlds = [5, 11, 27]
     assert all(_leader_obstacle_contacts(worlds))
     assert not any(_leader_obstacle_contacts(worlds, leader_pass_clear=True, leader_pass_replan=True))
+
+
+def _passes_at_start(scenario: str, worlds: list[int], **params: object) -> list[bool]:
+    """Per world: whether L leaves N-f in its first 2 s (a pass started: the reactive leader's thresholds,
+    0.45 m, are not reached that early in these worlds), with the followers at their defaults."""
+    from formation_env.episode_batch import run_episodes
+
+    pp = dict(leader_pass=True, leader_open_speed=0.2, **params)
+    overrides: dict[str, object] = {"max_cycles": 20}
+    if scenario == "fujimori2018_large_obstacle":
+        overrides["start_jitter"] = {"position": 0.05, "heading_deg": 5.0}
+    results = run_episodes(scenario, "navigator", worlds, leader_policy="navigator-leader",
+                           policy_params={"navigator-leader": pp}, log_fields=("time",), status=True, **overrides)
+    return [any(st["leader_0"]["mode"] != "N-f" for st in r.log.status) for r in results]
+
+
+def test_cone_test_keeps_the_pass_out_of_jittered_packaged_starts_and_in_blocked_random_worlds() -> None:
+    """Jittered packaged starts 0, 8, 16 (0.05 m / 5 deg): both front sonars read the ellipse within 2.5 m at once
+    and the plain trigger starts a pass in each; with ``leader_pass_cone`` none (F1's Form Change stays the
+    paper's experiment). Random worlds 3, 7, 15 (the obstacle across L's strip, 1.2-1.9 m ahead): the pass starts
+    in its first 2 s in each, with the cone test too."""
+    packaged = "fujimori2018_large_obstacle"
+    assert all(_passes_at_start(packaged, [0, 8, 16]))
+    assert not any(_passes_at_start(packaged, [0, 8, 16], leader_pass_cone=True))
+    assert all(_passes_at_start("fujimori2018_large_obstacle_random", [3, 7, 15], leader_pass_cone=True))
