@@ -258,7 +258,7 @@ class LeaderNavigator:
         """The lane (lateral offset b [m] of L's centre in the line frame) nearest ``lane`` towards ``side`` at
         which the formation's corridor (its extent + ``leader_pass_margin``) holds no occupied cell."""
         left, right, _ = self._formation_extent()
-        if self.scale < 1.0:  # no room for the formation: L's own body only (its followers Form Change)
+        if self.scale <= 0.0:  # no room for the formation: L's own body only (its followers Form Change)
             own = self.cfg.leader_pass_body
             left, right = own, own
         m = self.cfg.leader_pass_margin * self.scale + 0.5 * self.cfg.leader_map_cell
@@ -288,8 +288,12 @@ class LeaderNavigator:
 
     def _pass_scales(self) -> tuple[float, ...]:
         """Corridors a pass plans, first choice first: 1 = the formation's, 0 = L's own body only
-        (``leader_pass_own``: L leaves the obstacle to its followers, which Form Change as in [S0])."""
-        return (0.0,) if self.cfg.leader_pass_own else (1.0, 0.0)
+        (``leader_pass_own``: L leaves the obstacle to its followers, which Form Change as in [S0]); a scale
+        between scales the formation's margin (``leader_pass_tight``)."""
+        if self.cfg.leader_pass_own:
+            return (0.0,)
+        # ``leader_pass_tight``: before giving up the formation's corridor, try it with half the margin
+        return (1.0, 0.5, 0.0) if self.cfg.leader_pass_tight else (1.0, 0.0)
 
     def _own_strip_blocked(self, occ: np.ndarray, pose: np.ndarray, goal: np.ndarray) -> bool:
         """Whether an occupied map cell lies in L's own swept strip (half width ``leader_pass_body`` [m]) along
