@@ -482,6 +482,8 @@ class NavigatorConfig:
             2.5 m (7.5 cm) + L's travel in one sonar cycle at v_max (8 x 40 ms x 0.2 m/s = 6 cm), rounded down.
         leader_pass_tight: where the formation's corridor (margin ``leader_pass_margin``) has no lane, a pass tries
             it with half the margin before it falls back to L's own corridor (the followers' Form Change).
+        leader_open_pass_only: ``leader_open_speed`` applies in a pass only, not in the reactive leader's A-mode and
+            N-s (in the jittered packaged starts L's brief reactive avoidance at v_max cost F1-F2 contacts).
     Random family, the followers' side (branch navfollow; docs "Random family: the followers' side") [RECON].
     Measured: 41 of the 46 leader-follower contacts of worlds 0-49 come 0.4-0.9 s after the reactive leader's
     A-Back (it stops at the obstacle and backs at 0.05 m/s); the Triangle leaves 3.5 cm between L's rear and F2's
@@ -674,6 +676,7 @@ class NavigatorConfig:
     leader_pass_cone: bool = False
     leader_pass_cone_tol: float = 0.1
     leader_pass_tight: bool = False
+    leader_open_pass_only: bool = False
     # ---- navfollow: random family, 2 followers, the followers side (docs "Random family: the followers yield") ----
     guard_reverse: float = 0.0
     open_leader_strip: float = 0.0

@@ -165,7 +165,8 @@ class LeaderNavigator:
         v, w = command
         if cfg.leader_no_back and flag is not None and bool(np.any(self._front & (ranges < cfg.back_distance))):
             v = 0.0  # too close ahead and no reversing: turn on the spot towards the chosen side
-        if cfg.leader_open_speed > 0.0 and self.flag != FLAG_NF and self.flag != FLAG_FINAL and v > 0.0:
+        if cfg.leader_open_speed > 0.0 and not cfg.leader_open_pass_only and self.flag != FLAG_NF \
+                and self.flag != FLAG_FINAL and v > 0.0:
             v = max(v, cfg.leader_open_speed)  # avoiding: faster than the followers' estimate (they drop back)
         v = float(np.clip(v, -cfg.v_max, cfg.v_max))
         w = float(np.clip(w, -cfg.omega_max, cfg.omega_max))
