@@ -179,3 +179,22 @@ def test_cone_test_keeps_the_pass_out_of_jittered_packaged_starts_and_in_blocked
     assert all(_passes_at_start(packaged, [0, 8, 16]))
     assert not any(_passes_at_start(packaged, [0, 8, 16], leader_pass_cone=True))
     assert all(_passes_at_start("fujimori2018_large_obstacle_random", [3, 7, 15], leader_pass_cone=True))
+
+
+@pytest.mark.parametrize("front", [0.3, 0.4])
+def test_open_speed_in_a_pass_only_leaves_the_reactive_leader_at_v0(front: float) -> None:
+    """An obstacle 0.3-0.4 m ahead of both front sonars (A-Front of the reactive leader, no pass): with
+    ``leader_open_speed`` 0.2 m/s L avoids at 0.2 m/s, with ``leader_open_pass_only`` at v0 (0.1 m/s), as without
+    the open speed."""
+    ranges = np.full(len(_P2.sonar_angles), _P2.range_max)
+    ranges[np.abs(_P2.sonar_angles) < math.radians(20.0)] = front
+
+    def speed(**params: object) -> float:
+        nav = _leader(**params)
+        packet = SimpleNamespace(time=1.0, pose_estimate=np.zeros(3), sonar_ranges=ranges,
+                                 sonar_fired=np.ones(len(ranges), dtype=bool), goal=_GOAL, shape_code=73)
+        return nav.step(packet)[0]
+
+    assert speed() == pytest.approx(0.1)
+    assert speed(leader_open_speed=0.2) == pytest.approx(0.2)
+    assert speed(leader_open_speed=0.2, leader_open_pass_only=True) == pytest.approx(0.1)
