@@ -198,3 +198,18 @@ def test_open_speed_in_a_pass_only_leaves_the_reactive_leader_at_v0(front: float
     assert speed() == pytest.approx(0.1)
     assert speed(leader_open_speed=0.2) == pytest.approx(0.2)
     assert speed(leader_open_speed=0.2, leader_open_pass_only=True) == pytest.approx(0.1)
+
+
+def test_tight_corridor_halves_the_margin_before_leaving_the_formation() -> None:
+    """``leader_pass_tight``: the corridors tried are the formation's, the formation's with half the margin
+    (its lane 0.1 m nearer an obstacle beside it), then L's own; without it the formation's and L's own."""
+    nav = _leader(leader_pass_tight=True)
+    nav.team = frozenset({"leader_0", "follower_0", "follower_1"})
+    assert nav._pass_scales() == (1.0, 0.5, 0.0)
+    assert _leader()._pass_scales() == (1.0, 0.0)
+    cells = np.array([[1.0 + 0.05 * k, y] for k in range(10) for y in (0.3, 0.4, 0.5)])
+    lanes = {}
+    for scale in (1.0, 0.5):
+        nav.scale = scale
+        lanes[scale] = nav._push(cells, -1.0, 0.0)
+    assert lanes[0.5] - lanes[1.0] == pytest.approx(0.1)
