@@ -465,7 +465,8 @@ class NavigatorConfig:
             ``leader_pass_body``) on the straight line to the goal within ``leader_pass_trigger``.
         leader_pass_own: a pass plans L's own corridor only (the obstacle is left to the followers' Form Change).
     Random family, the leader's pass, branch navpassL (docs "Random family: the leader's pass clears the obstacle")
-    [RECON]; every one OFF by default:
+    [RECON]; every one OFF by default (measured with ``leader_pass_delay`` 0: round 3's rule open_distance / v0
+    gives 0 s for followers that do not open):
         leader_pass_replan: while a pass still holds its heading (``leader_pass_delay``), its side and corridor are
             chosen again at every step (the map fills in during the first sonar cycles; the first step's choice
             rested on one or two readings).
