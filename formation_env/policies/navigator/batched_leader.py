@@ -67,6 +67,9 @@ SWITCH_FIELDS: dict[str, str] = {
     "leader_pass_stop": "leader_pass", "leader_pass_slow": "leader_pass", "leader_settle_time": "leader_pass",
     "leader_settle_speed": "leader_pass", "leader_pass_side": "leader_pass", "leader_pass_confirm": "leader_pass",
     "leader_pass_own": "leader_pass", "open_distance": "leader_pass", "slots": "leader_pass",
+    "leader_pass_replan": "leader_pass", "leader_pass_clear": "leader_pass", "leader_pass_cone": "leader_pass",
+    "leader_pass_cone_tol": "leader_pass", "leader_pass_tight": "leader_pass",
+    "leader_open_pass_only": "leader_open_speed",
     "leader_track_distance": "leader_track_heading", "heading_window": "leader_track_heading",
     "speed_gain": "leader_track_heading",
 }
