@@ -484,6 +484,13 @@ class NavigatorConfig:
         open_leader_strip, open_leader_ahead: > 0: the far-obstacle trigger of ``open_distance`` counts only echoes
             (placed on the sonar axis) more than open_leader_ahead [m] ahead of the leader estimate and less than
             open_leader_strip [m] beside its centre line: an obstacle in the leader's own way, not in the follower's.
+    Random family, the followers' side, round 2 (branch navpassF; docs "Random family: swept-body guard") [RECON]:
+        sweep_time: [s] > 0: the **swept-body guard** (``GuardMixin._sweep_filter``): outside the Triangle's N-f
+            (A-mode, N-s, N-r, Line) each echo nearer than ``sweep_range`` [m], placed on its sonar's axis and taken
+            as static, must stay outside the own body (half sizes ``sweep_half_length``, ``sweep_half_width`` [m],
+            grown by ``sweep_margin`` [m]) along the arc the command (v, omega) drives over sweep_time; otherwise
+            the nearest command (v and omega scaled by 1, 1/2, 1/4, 0) whose arc is clear is taken, (0, 0) if none.
+            0 = off.
     """
 
     # switches
@@ -661,6 +668,12 @@ class NavigatorConfig:
     follow_reverse_max: float = 0.0
     yield_turn_max: float = 0.05
     open_base: float = 0.0
+    # ---- navpassF: random family, 2 followers, F1-F2 contacts (docs "Random family: swept-body guard") ----
+    sweep_time: float = 0.0
+    sweep_margin: float = 0.03
+    sweep_range: float = 0.6
+    sweep_half_length: float = 0.225
+    sweep_half_width: float = 0.20
 
     def __post_init__(self) -> None:
         positive = (
@@ -703,6 +716,7 @@ class NavigatorConfig:
             "leader_track_distance",
             "open_half_angle",
             "back_time",
+            "sweep_range", "sweep_half_length", "sweep_half_width",
         )
         non_negative = (
             "wait_time",
@@ -716,6 +730,7 @@ class NavigatorConfig:
             "guard_reverse", "open_leader_strip", "open_leader_ahead", "yield_speed", "yield_window", "yield_hold",
             "yield_half_angle", "follow_reverse_max", "yield_turn_max",
             "open_base",
+            "sweep_time", "sweep_margin",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

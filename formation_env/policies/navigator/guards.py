@@ -171,3 +171,56 @@ class GuardMixin:
         stop = self.cfg.line_gap_stop + (self.cfg.chain_line_extra if self._chain else 0.0)  # navmulti2
         span = max(self.state.d_ref - stop, 1e-6)
         return self.cfg.v0 * max(0.0, (d - stop) / span)
+
+    def _sweep_clear(self, points: np.ndarray, v: float, w: float) -> bool:
+        """Whether the own body (``sweep_half_length`` x ``sweep_half_width`` [m] half sizes about the pose, grown by
+        ``sweep_margin`` [m]) stays off every point of ``points`` ((P, 2), body frame [m], taken as static) along the
+        arc of (v [m/s], omega [rad/s]) over ``sweep_time`` [s], checked at four instants; a point already within the
+        margin is checked against the bare body (the follower may still move away from it) [RECON, navpassF]."""
+        cfg = self.cfg
+        hl, hw = cfg.sweep_half_length + cfg.sweep_margin, cfg.sweep_half_width + cfg.sweep_margin
+        inside = (np.abs(points[:, 0]) < hl) & (np.abs(points[:, 1]) < hw)  # within the margin already: bare body
+        hl = np.where(inside, cfg.sweep_half_length, hl)
+        hw = np.where(inside, cfg.sweep_half_width, hw)
+        for frac in (0.25, 0.5, 0.75, 1.0):
+            tau = frac * cfg.sweep_time
+            th = w * tau
+            if abs(w) > 1e-9:
+                x, y = v / w * math.sin(th), v / w * (1.0 - math.cos(th))
+            else:
+                x, y = v * tau, 0.0
+            c, s = math.cos(th), math.sin(th)
+            dx, dy = points[:, 0] - x, points[:, 1] - y
+            px, py = c * dx + s * dy, -s * dx + c * dy
+            if np.any((np.abs(px) < hl) & (np.abs(py) < hw)):
+                return False
+        return True
+
+    def _sweep_filter(self, v: float, w: float, ranges: np.ndarray) -> tuple[float, float]:
+        """The swept-body guard (``sweep_time`` > 0) [RECON, navpassF]: (v [m/s], omega [rad/s]) when the arc it drives
+        over ``sweep_time`` keeps the body off every echo nearer than ``sweep_range`` [m] (on its sonar's axis, taken as
+        static: a neighbour that stops or a robot beside that the turn would sweep a corner into); otherwise the
+        nearest command with v and omega scaled by 1, 1/2, 1/4 or 0 whose arc is clear (least total scaling first, a
+        kept turn before a kept speed), (0, 0) when none is. Unchanged when the guard is off or nothing is near."""
+        cfg = self.cfg
+        if cfg.sweep_time <= 0.0:
+            return v, w
+        near = np.isfinite(ranges) & (ranges < cfg.sweep_range)
+        if not near.any():
+            return v, w
+        r = ranges[near]
+        ang = self.angles[near]
+        points = self.positions[near] + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        if self._sweep_clear(points, v, w):
+            return v, w
+        for sv, sw in _SWEEP_SCALES:
+            if self._sweep_clear(points, sv * v, sw * w):
+                return sv * v, sw * w
+        return 0.0, 0.0
+
+
+# (speed scale, turn scale) of the swept-body guard's fall-backs, least total scaling first, a kept turn first
+_SWEEP_SCALES = sorted(
+    ((sv, sw) for sv in (1.0, 0.5, 0.25, 0.0) for sw in (1.0, 0.5, 0.25, 0.0) if (sv, sw) != (1.0, 1.0)),
+    key=lambda p: (2.0 - p[0] - p[1], -p[1]),
+)

@@ -358,6 +358,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
         v = float(np.clip(min(command[0], self._line_gap_speed(ranges)), -cfg.v_max, cfg.v_max))
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
+        if cfg.sweep_time > 0.0 and (st.flag not in (FLAG_NF, FLAG_FINAL) or self._in_line()):  # not the Triangle's N-f
+            v, w = self._sweep_filter(v, w, ranges)
         if self._chain and cfg.chain_turn_radius > 0.0 and self._in_line():  # no turning in place [RECON]
             w = float(np.clip(w, -abs(v) / cfg.chain_turn_radius, abs(v) / cfg.chain_turn_radius))
         st.command = (v, w)
