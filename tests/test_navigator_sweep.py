@@ -1,53 +1,69 @@
-"""The navigator sweep runs its seeds as batched core runs and judges them as per-seed episodes would."""
+"""The swept-body guard of the followers (issue 10, random family, branch navpassF): a command whose arc would bring
+the own body onto an echo (taken as static) is scaled down to the nearest clear one.
+
+Units: m, rad, s. Synthetic packets: Pioneer-1 layout (index 0 = +90 deg ... 6 = -90 deg).
+"""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
+from _navigator_helpers import make_packet
 
-from formation_env.episode import run_episode
 from formation_env.errors import ConfigError
-from formation_env.policies.navigator.evaluation import judge, sweep
+from formation_env.policies.navigator.config import NavigatorConfig
+from formation_env.policies.navigator.modes import FollowerNavigator
+
+_FREE = np.full(7, 3.5)
 
 
-def test_batched_sweep_equals_per_seed_episodes() -> None:
-    # random-family worlds differ in their obstacle, so a batch mixes geometries; the outcome (success,
-    # cause with its time, event times) must be what one run_episode per seed gives
-    scenario = "fujimori2018_large_obstacle_random"
-    seeds = [0, 3, 4]
-    reference = [judge(run_episode(scenario, "navigator", leader_policy="navigator-leader", seed=s)) for s in seeds]
-    batched = sweep(scenario, seeds, batch=2).outcomes
-    assert [(o.success, o.cause, o.events, o.final_pair_error) for o in batched] == [
-        (o.success, o.cause, o.events, o.final_pair_error) for o in reference]
-    assert any(o.events for o in reference)  # the comparison covers Form Change events
+def _follower(**overrides: object) -> FollowerNavigator:
+    cfg = NavigatorConfig(**{"calibrate_design": False, "sweep_time": 1.0, **overrides})
+    nav = FollowerNavigator(cfg)
+    nav.reset(make_packet(ranges=_FREE))
+    return nav
 
 
-@pytest.mark.parametrize("field, value", [("batch", 0), ("workers", -1), ("batch", 2.5), ("workers", True)])
-def test_sweep_refuses_bad_batch_or_workers(field: str, value: object) -> None:
-    with pytest.raises(ConfigError, match=f"sweep {field} must be a positive integer, got {value!r}"):
-        sweep("fujimori2018_large_obstacle", [0], **{field: value})
+def _noisy(ranges: np.ndarray, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.where(ranges < 3.0, ranges + rng.normal(0.0, 0.01, ranges.size), ranges)
 
 
-
-def test_cli_jitter_flag_becomes_start_jitter(monkeypatch: pytest.MonkeyPatch) -> None:
-    # --jitter POSITION HEADING is passed to the sweep as scenario.start_jitter (position m, heading deg)
-    from formation_env.policies.navigator import evaluation
-
-    seen: dict[str, object] = {}
-
-    def fake_sweep(scenario: object, seeds: list[int], **kwargs: object) -> evaluation.Sweep:
-        seen.update(kwargs)
-        return evaluation.Sweep("fake", [], [])
-
-    monkeypatch.setattr(evaluation, "sweep", fake_sweep)
-    evaluation.main(["--seeds", "0-1", "--jitter", "0.05", "5"])
-    assert seen["start_jitter"] == {"position": 0.05, "heading_deg": 5.0}
-    seen.clear()
-    evaluation.main(["--seeds", "0-1"])
-    assert "start_jitter" not in seen  # no flag, no jitter: the scenario's own start_jitter stays
+@pytest.mark.parametrize(("name", "value", "rule"), [("sweep_time", -1.0, ">= 0"), ("sweep_margin", math.nan, ">= 0"),
+                                                     ("sweep_spread", -0.5, ">= 0"), ("sweep_range", 0.0, "> 0"),
+                                                     ("sweep_half_width", -0.2, "> 0")])
+def test_config_rejects_bad_sweep_fields(name: str, value: float, rule: str) -> None:
+    with pytest.raises(ConfigError, match=rf"NavigatorConfig\.{name} = .*must be a finite number {rule}"):
+        NavigatorConfig(**{name: value})
 
 
-def test_cli_jitter_refuses_a_negative_value() -> None:
-    from formation_env.policies.navigator.evaluation import main
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sweep_cuts_a_turn_into_a_neighbour_beside(seed: int) -> None:
+    """A neighbour's side 6 cm right of the body (the -90 deg sonar reads 0.16 m, the -30 deg one its side at 0.4 m):
+    turning right into it at 0.6 rad/s is cut (same sign, smaller), turning away and driving straight on are left
+    alone."""
+    nav = _follower()
+    ranges = _noisy(np.array([3.5, 3.5, 3.5, 3.5, 3.5, 0.4, 0.16]), seed)
+    v, w = nav._sweep_filter(0.1, -0.6, ranges)
+    assert -0.6 < w <= 0.0
+    assert nav._sweep_filter(0.1, 0.6, ranges) == (0.1, 0.6)
+    assert nav._sweep_filter(0.1, 0.0, ranges) == (0.1, 0.0)
 
-    with pytest.raises(ConfigError, match=r"scenario.start_jitter values must be >= 0, got -0.05, 5.0"):
-        main(["--seeds", "0", "--jitter", "-0.05", "5"])
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sweep_slows_for_a_robot_standing_ahead(seed: int) -> None:
+    """A robot 5 cm ahead of the front (0 and +-15 deg sonars at 0.14-0.15 m): v0 for 1 s would hit it, the guard
+    keeps at most a quarter of the speed; with the guard off nothing changes."""
+    ranges = _noisy(np.array([3.5, 3.5, 0.15, 0.14, 0.15, 3.5, 3.5]), seed)
+    v, _ = _follower()._sweep_filter(0.1, 0.0, ranges)
+    assert 0.0 <= v <= 0.025
+    assert _follower(sweep_time=0.0)._sweep_filter(0.1, 0.0, ranges) == (0.1, 0.0)
+
+
+def test_sweep_skips_the_leader_cones() -> None:
+    """The same robot ahead, but in the sonars given as the leader's (the Triangle's N-f): no cap."""
+    ranges = np.array([3.5, 3.5, 0.15, 0.14, 0.15, 3.5, 3.5])
+    skip = np.array([False, False, True, True, True, False, False])
+    assert _follower()._sweep_filter(0.1, 0.0, ranges, skip) == (0.1, 0.0)

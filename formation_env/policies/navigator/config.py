@@ -490,7 +490,9 @@ class NavigatorConfig:
             as static, must stay outside the own body (half sizes ``sweep_half_length``, ``sweep_half_width`` [m],
             grown by ``sweep_margin`` [m]) along the arc the command (v, omega) drives over sweep_time; otherwise
             the nearest command (v and omega scaled by 1, 1/2, 1/4, 0) whose arc is clear is taken, (0, 0) if none.
-            0 = off.
+            0 = off. sweep_spread: each echo also at +- this fraction of the half cone off the axis (0 = axis only).
+            sweep_triangle: the guard also in the Triangle's N-f and F-mode, without the sonars that may see the
+            leader (the tracking set and those near its bearing: L's rear is 3.5 cm from F2's front corner by design).
     """
 
     # switches
@@ -674,6 +676,8 @@ class NavigatorConfig:
     sweep_range: float = 0.6
     sweep_half_length: float = 0.225
     sweep_half_width: float = 0.20
+    sweep_spread: float = 0.0
+    sweep_triangle: bool = False
 
     def __post_init__(self) -> None:
         positive = (
@@ -730,7 +734,7 @@ class NavigatorConfig:
             "guard_reverse", "open_leader_strip", "open_leader_ahead", "yield_speed", "yield_window", "yield_hold",
             "yield_half_angle", "follow_reverse_max", "yield_turn_max",
             "open_base",
-            "sweep_time", "sweep_margin",
+            "sweep_time", "sweep_margin", "sweep_spread",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

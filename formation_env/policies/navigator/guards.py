@@ -30,6 +30,7 @@ class GuardMixin:
     positions: np.ndarray
     groups: SonarGroups
     _chain: bool
+    half_cone: float
 
     def _static_echoes(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
                        previous_flag: int) -> np.ndarray:
@@ -196,9 +197,11 @@ class GuardMixin:
                 return False
         return True
 
-    def _sweep_filter(self, v: float, w: float, ranges: np.ndarray) -> tuple[float, float]:
+    def _sweep_filter(self, v: float, w: float, ranges: np.ndarray,
+                      skip: np.ndarray | None = None) -> tuple[float, float]:
         """The swept-body guard (``sweep_time`` > 0) [RECON, navpassF]: (v [m/s], omega [rad/s]) when the arc it drives
-        over ``sweep_time`` keeps the body off every echo nearer than ``sweep_range`` [m] (on its sonar's axis, taken as
+        over ``sweep_time`` keeps the body off every echo nearer than ``sweep_range`` [m] (on its sonar's axis and, with
+        ``sweep_spread`` > 0, at that fraction of the half cone either side; sonars in ``skip`` left out; taken as
         static: a neighbour that stops or a robot beside that the turn would sweep a corner into); otherwise the
         nearest command with v and omega scaled by 1, 1/2, 1/4 or 0 whose arc is clear (least total scaling first, a
         kept turn before a kept speed), (0, 0) when none is. Unchanged when the guard is off or nothing is near."""
@@ -206,11 +209,16 @@ class GuardMixin:
         if cfg.sweep_time <= 0.0:
             return v, w
         near = np.isfinite(ranges) & (ranges < cfg.sweep_range)
+        if skip is not None:
+            near &= ~skip
         if not near.any():
             return v, w
         r = ranges[near]
-        ang = self.angles[near]
-        points = self.positions[near] + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        spread = cfg.sweep_spread * self.half_cone
+        ang = np.concatenate([self.angles[near] + k * spread for k in ((0.0,) if spread <= 0.0 else (0.0, -1.0, 1.0))])
+        pos = np.concatenate([self.positions[near]] * (ang.size // r.size))
+        rr = np.concatenate([r] * (ang.size // r.size))
+        points = pos + rr[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         if self._sweep_clear(points, v, w):
             return v, w
         for sv, sw in _SWEEP_SCALES:

@@ -360,6 +360,8 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
         if cfg.sweep_time > 0.0 and (st.flag not in (FLAG_NF, FLAG_FINAL) or self._in_line()):  # not the Triangle's N-f
             v, w = self._sweep_filter(v, w, ranges)
+        elif cfg.sweep_time > 0.0 and cfg.sweep_triangle:  # the Triangle: not the sonars that may see the leader
+            v, w = self._sweep_filter(v, w, ranges, self._exclusion_mask(self._leader_geometry(pose)[1]))
         if self._chain and cfg.chain_turn_radius > 0.0 and self._in_line():  # no turning in place [RECON]
             w = float(np.clip(w, -abs(v) / cfg.chain_turn_radius, abs(v) / cfg.chain_turn_radius))
         st.command = (v, w)
