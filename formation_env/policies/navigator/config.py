@@ -493,6 +493,8 @@ class NavigatorConfig:
             0 = off. sweep_spread: each echo also at +- this fraction of the half cone off the axis (0 = axis only).
             sweep_triangle: the guard also in the Triangle's N-f and F-mode, without the sonars that may see the
             leader (the tracking set and those near its bearing: L's rear is 3.5 cm from F2's front corner by design).
+            sweep_memory: [s] > 0: the side sonars' (|phi| > 60 deg) echoes are also kept this long in the dead-reckoned
+            world frame and checked (a turn carries a neighbour seen beside into the Pioneer-1's blind 45-75 deg).
     """
 
     # switches
@@ -678,6 +680,7 @@ class NavigatorConfig:
     sweep_half_width: float = 0.20
     sweep_spread: float = 0.0
     sweep_triangle: bool = False
+    sweep_memory: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -734,7 +737,7 @@ class NavigatorConfig:
             "guard_reverse", "open_leader_strip", "open_leader_ahead", "yield_speed", "yield_window", "yield_hold",
             "yield_half_angle", "follow_reverse_max", "yield_turn_max",
             "open_base",
-            "sweep_time", "sweep_margin", "sweep_spread",
+            "sweep_time", "sweep_margin", "sweep_spread", "sweep_memory",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

@@ -31,6 +31,7 @@ class GuardMixin:
     groups: SonarGroups
     _chain: bool
     half_cone: float
+    _sweep_mem: list[tuple[float, np.ndarray]]
 
     def _static_echoes(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
                        previous_flag: int) -> np.ndarray:
@@ -197,28 +198,51 @@ class GuardMixin:
                 return False
         return True
 
+    def _sweep_remember(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray) -> None:
+        """Keep the side sonars' (|phi| > 60 deg) fresh echoes nearer than ``sweep_range`` [m] for ``sweep_memory`` [s],
+        on the sonar axis in the dead-reckoned world frame: a turn carries a neighbour seen beside into the blind
+        sector between the side and the 30 deg sonars (45-75 deg of a Pioneer-1) [RECON, navpassF]."""
+        cfg = self.cfg
+        if cfg.sweep_memory <= 0.0:
+            return
+        side = fired & (np.abs(self.angles) > math.radians(60.0)) & np.isfinite(ranges) & (ranges < cfg.sweep_range)
+        pts = echoes.echo_points(pose, ranges, side, self.angles, self.positions, math.inf)
+        self._sweep_mem = [(tk, p) for tk, p in self._sweep_mem if t - tk <= cfg.sweep_memory]
+        if side.any():
+            self._sweep_mem.append((t, pts[side]))
+
+    def _sweep_memory_points(self, pose: np.ndarray) -> np.ndarray:
+        """(P, 2) the remembered side echoes (:meth:`_sweep_remember`) in the body frame of ``pose`` [m]."""
+        if not self._sweep_mem:
+            return np.zeros((0, 2))
+        world = np.concatenate([p for _, p in self._sweep_mem]) - np.asarray(pose, dtype=np.float64)[:2]
+        c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
+        return np.stack([c * world[:, 0] + s * world[:, 1], -s * world[:, 0] + c * world[:, 1]], axis=1)
+
     def _sweep_filter(self, v: float, w: float, ranges: np.ndarray,
-                      skip: np.ndarray | None = None) -> tuple[float, float]:
+                      skip: np.ndarray | None = None, pose: np.ndarray | None = None) -> tuple[float, float]:
         """The swept-body guard (``sweep_time`` > 0) [RECON, navpassF]: (v [m/s], omega [rad/s]) when the arc it drives
         over ``sweep_time`` keeps the body off every echo nearer than ``sweep_range`` [m] (on its sonar's axis and, with
-        ``sweep_spread`` > 0, at that fraction of the half cone either side; sonars in ``skip`` left out; taken as
-        static: a neighbour that stops or a robot beside that the turn would sweep a corner into); otherwise the
-        nearest command with v and omega scaled by 1, 1/2, 1/4 or 0 whose arc is clear (least total scaling first, a
-        kept turn before a kept speed), (0, 0) when none is. Unchanged when the guard is off or nothing is near."""
+        ``sweep_spread`` > 0, at that fraction of the half cone either side; sonars in ``skip`` left out; with ``pose``
+        also the remembered side echoes of :meth:`_sweep_remember`; taken as static: a neighbour that stops or a robot
+        beside that the turn would sweep a corner into); otherwise the nearest command with v and omega scaled by 1,
+        1/2, 1/4 or 0 whose arc is clear (least total scaling first, a kept turn before a kept speed), (0, 0) when none
+        is. Unchanged when the guard is off or nothing is near."""
         cfg = self.cfg
         if cfg.sweep_time <= 0.0:
             return v, w
         near = np.isfinite(ranges) & (ranges < cfg.sweep_range)
         if skip is not None:
             near &= ~skip
-        if not near.any():
+        mem = self._sweep_memory_points(pose) if pose is not None else np.zeros((0, 2))
+        if not near.any() and mem.shape[0] == 0:
             return v, w
         r = ranges[near]
         spread = cfg.sweep_spread * self.half_cone
         ang = np.concatenate([self.angles[near] + k * spread for k in ((0.0,) if spread <= 0.0 else (0.0, -1.0, 1.0))])
         pos = np.concatenate([self.positions[near]] * (ang.size // r.size))
         rr = np.concatenate([r] * (ang.size // r.size))
-        points = pos + rr[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        points = np.concatenate([pos + rr[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1), mem])
         if self._sweep_clear(points, v, w):
             return v, w
         for sv, sw in _SWEEP_SCALES:

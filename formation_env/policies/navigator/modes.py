@@ -190,6 +190,7 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         self._yield_pose = np.full((3, self.angles.size, 3), np.nan)  # the own (x, y, theta) then [m, rad]
         self._yield_until = -math.inf
         self._yield_v = math.inf
+        self._sweep_mem: list[tuple[float, np.ndarray]] = []  # remembered side echoes (guards, navpassF)
 
     # ---------------------------------------------------------------- helpers
     def _start_heading(self, pose: np.ndarray, goal: Any) -> float:
@@ -358,10 +359,11 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
 
         v = float(np.clip(min(command[0], self._line_gap_speed(ranges)), -cfg.v_max, cfg.v_max))
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
+        self._sweep_remember(t, pose, ranges, fired)
         if cfg.sweep_time > 0.0 and (st.flag not in (FLAG_NF, FLAG_FINAL) or self._in_line()):  # not the Triangle's N-f
-            v, w = self._sweep_filter(v, w, ranges)
+            v, w = self._sweep_filter(v, w, ranges, pose=pose)
         elif cfg.sweep_time > 0.0 and cfg.sweep_triangle:  # the Triangle: not the sonars that may see the leader
-            v, w = self._sweep_filter(v, w, ranges, self._exclusion_mask(self._leader_geometry(pose)[1]))
+            v, w = self._sweep_filter(v, w, ranges, self._exclusion_mask(self._leader_geometry(pose)[1]), pose)
         if self._chain and cfg.chain_turn_radius > 0.0 and self._in_line():  # no turning in place [RECON]
             w = float(np.clip(w, -abs(v) / cfg.chain_turn_radius, abs(v) / cfg.chain_turn_radius))
         st.command = (v, w)
