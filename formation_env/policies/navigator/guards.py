@@ -239,9 +239,10 @@ class GuardMixin:
             return v, w
         r = ranges[near]
         spread = cfg.sweep_spread * self.half_cone
-        ang = np.concatenate([self.angles[near] + k * spread for k in ((0.0,) if spread <= 0.0 else (0.0, -1.0, 1.0))])
-        pos = np.concatenate([self.positions[near]] * (ang.size // r.size))
-        rr = np.concatenate([r] * (ang.size // r.size))
+        offsets = (0.0,) if spread <= 0.0 else (0.0, -spread, spread)
+        ang = np.concatenate([self.angles[near] + k for k in offsets])
+        pos = np.concatenate([self.positions[near]] * len(offsets))
+        rr = np.concatenate([r] * len(offsets))
         points = np.concatenate([pos + rr[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1), mem])
         if self._sweep_clear(points, v, w):
             return v, w
