@@ -67,3 +67,25 @@ def test_sweep_skips_the_leader_cones() -> None:
     ranges = np.array([3.5, 3.5, 0.15, 0.14, 0.15, 3.5, 3.5])
     skip = np.array([False, False, True, True, True, False, False])
     assert _follower()._sweep_filter(0.1, 0.0, ranges, skip) == (0.1, 0.0)
+
+
+# the best combined switch set of the leader's and the followers' rounds (docs "Random family: swept-body guard")
+_COMBINED = {"leader_pass": True, "leader_open_speed": 0.2, "open_base": 0.07, "yield_speed": 0.03,
+             "guard_reverse": 0.06, "follow_reverse_max": 0.005}
+_WORLDS = [0, 6, 18]  # random-family worlds whose first failure with the combined set is an F1-F2 contact
+
+
+def test_sweep_guard_removes_f1_f2_contacts_after_form_change() -> None:
+    """Random family, 2 followers, combined set: in each of the three worlds F1 hits F2 after Form Change (in or
+    after N-r); with the swept-body guard none of them has a contact and each succeeds."""
+    from formation_env.policies.navigator.evaluation import judged_episodes
+
+    def run(params: dict[str, object]) -> list[str]:
+        pp = {"navigator": params, "navigator-leader": params}
+        return [o.cause if not o.success else "" for o in
+                judged_episodes("fujimori2018_large_obstacle_random", _WORLDS, policy_params=pp)]
+
+    without = run(_COMBINED)
+    assert all("follower_0 collision with follower_1" in c for c in without), without
+    with_guard = run({**_COMBINED, "sweep_time": 1.0, "sweep_spread": 0.5})
+    assert with_guard == ["", "", ""], with_guard
