@@ -87,5 +87,30 @@ def test_sweep_guard_removes_f1_f2_contacts_after_form_change() -> None:
 
     without = run(_COMBINED)
     assert all("follower_0 collision with follower_1" in c for c in without), without
-    with_guard = run({**_COMBINED, "sweep_time": 1.0, "sweep_spread": 0.5})
+    with_guard = run({**_COMBINED, "sweep_time": 1.0, "sweep_spread": 0.5, "sweep_memory": 1.0})
     assert with_guard == ["", "", ""], with_guard
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sweep_memory_keeps_a_neighbour_seen_beside_through_a_turn(seed: int) -> None:
+    """A neighbour's side seen 6 cm right of the body by the -90 deg sonar, then the follower turns right by 10 deg on
+    the spot: its side is now just outside the -90 deg cone (no reading). Without memory a further right turn is let
+    through; with ``sweep_memory`` the remembered echo cuts it."""
+    ranges = _noisy(np.array([3.5, 3.5, 3.5, 3.5, 3.5, 3.5, 0.16]), seed)
+    turned = np.array([0.0, 0.0, -math.radians(10.0)])
+    out = {}
+    for memory in (0.0, 1.0):
+        nav = _follower(sweep_memory=memory)
+        nav._sweep_remember(0.0, np.zeros(3), ranges, np.ones(7, dtype=bool))
+        nav._sweep_remember(0.5, turned, _FREE, np.ones(7, dtype=bool))
+        out[memory] = nav._sweep_filter(0.05, -0.6, _FREE, pose=turned)
+    assert out[0.0] == (0.05, -0.6)
+    assert -0.6 < out[1.0][1] <= 0.0
+
+
+def test_sweep_memory_forgets_old_echoes() -> None:
+    """An echo older than ``sweep_memory`` is dropped: the same turn is let through after 1.5 s."""
+    nav = _follower(sweep_memory=1.0)
+    nav._sweep_remember(0.0, np.zeros(3), np.array([3.5, 3.5, 3.5, 3.5, 3.5, 3.5, 0.16]), np.ones(7, dtype=bool))
+    nav._sweep_remember(1.5, np.zeros(3), _FREE, np.ones(7, dtype=bool))
+    assert nav._sweep_filter(0.05, -0.6, _FREE, pose=np.zeros(3)) == (0.05, -0.6)
