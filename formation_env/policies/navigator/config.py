@@ -495,6 +495,10 @@ class NavigatorConfig:
             leader (the tracking set and those near its bearing: L's rear is 3.5 cm from F2's front corner by design).
             sweep_memory: [s] > 0: the side sonars' (|phi| > 60 deg) echoes are also kept this long in the dead-reckoned
             world frame and checked (a turn carries a neighbour seen beside into the Pioneer-1's blind 45-75 deg).
+        Rules: sweep_time 1 s = one sonar cycle (7 x 40 ms) + braking from v_max at 0.3 m/s^2 (0.67 s), rounded up;
+        sweep_margin 0.03 m = 3 sigma of the 1 cm sonar noise; sweep_range 0.6 m: nothing farther from a sonar can be
+        reached in sweep_time at v_max; half sizes = the Pioneer-1 body (``robots.py``). Measured set (not defaults):
+        sweep_time 1, sweep_spread 0.5 (tuned over 0 / 0.5 / 1 on random worlds 0-49), sweep_memory 1 s.
     """
 
     # switches
