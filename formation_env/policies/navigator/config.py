@@ -495,6 +495,8 @@ class NavigatorConfig:
             leader (the tracking set and those near its bearing: L's rear is 3.5 cm from F2's front corner by design).
             sweep_memory: [s] > 0: the side sonars' (|phi| > 60 deg) echoes are also kept this long in the dead-reckoned
             world frame and checked (a turn carries a neighbour seen beside into the Pioneer-1's blind 45-75 deg).
+            sweep_line_leader: in Line's N-f the guard leaves out the sonars that may see the Line leader (it drives
+            on at up to v_max, 0.15 m ahead of the front; ``_line_gap_speed`` keeps that gap).
         Rules: sweep_time 1 s = one sonar cycle (7 x 40 ms) + braking from v_max at 0.3 m/s^2 (0.67 s), rounded up;
         sweep_margin 0.03 m = 3 sigma of the 1 cm sonar noise; sweep_range 0.6 m: nothing farther from a sonar can be
         reached in sweep_time at v_max; half sizes = the Pioneer-1 body (``robots.py``). Measured set (not defaults):
@@ -685,6 +687,7 @@ class NavigatorConfig:
     sweep_spread: float = 0.0
     sweep_triangle: bool = False
     sweep_memory: float = 0.0
+    sweep_line_leader: bool = False
 
     def __post_init__(self) -> None:
         positive = (

@@ -361,7 +361,10 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
         self._sweep_remember(t, pose, ranges, fired)
         if cfg.sweep_time > 0.0 and (st.flag not in (FLAG_NF, FLAG_FINAL) or self._in_line()):  # not the Triangle's N-f
-            v, w = self._sweep_filter(v, w, ranges, pose=pose)
+            # N-f in Line: not the sonars that see the Line leader (it drives on; _line_gap_speed keeps that gap)
+            skip = (self._exclusion_mask(self._leader_geometry(pose)[1])
+                    if cfg.sweep_line_leader and st.flag == FLAG_NF else None)
+            v, w = self._sweep_filter(v, w, ranges, skip, pose)
         elif cfg.sweep_time > 0.0 and cfg.sweep_triangle:  # the Triangle: not the sonars that may see the leader
             v, w = self._sweep_filter(v, w, ranges, self._exclusion_mask(self._leader_geometry(pose)[1]), pose)
         if self._chain and cfg.chain_turn_radius > 0.0 and self._in_line():  # no turning in place [RECON]
