@@ -497,8 +497,6 @@ class NavigatorConfig:
             world frame and checked (a turn carries a neighbour seen beside into the Pioneer-1's blind 45-75 deg).
             sweep_line_leader: in Line's N-f the guard leaves out the sonars that may see the Line leader (it drives
             on at up to v_max, 0.15 m ahead of the front; ``_line_gap_speed`` keeps that gap).
-        line_speed_max: [m/s] > 0: in Line (after Form Change, before N-r) the follower drives at most this fast in
-            every mode (it does not catch up with its Line leader faster). 0 = off.
         Rules: sweep_time 1 s = one sonar cycle (7 x 40 ms) + braking from v_max at 0.3 m/s^2 (0.67 s), rounded up;
         sweep_margin 0.03 m = 3 sigma of the 1 cm sonar noise; sweep_range 0.6 m: nothing farther from a sonar can be
         reached in sweep_time at v_max; half sizes = the Pioneer-1 body (``robots.py``). Measured set (not defaults):
@@ -690,7 +688,6 @@ class NavigatorConfig:
     sweep_triangle: bool = False
     sweep_memory: float = 0.0
     sweep_line_leader: bool = False
-    line_speed_max: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -747,7 +744,7 @@ class NavigatorConfig:
             "guard_reverse", "open_leader_strip", "open_leader_ahead", "yield_speed", "yield_window", "yield_hold",
             "yield_half_angle", "follow_reverse_max", "yield_turn_max",
             "open_base",
-            "sweep_time", "sweep_margin", "sweep_spread", "sweep_memory", "line_speed_max",
+            "sweep_time", "sweep_margin", "sweep_spread", "sweep_memory",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

@@ -358,8 +358,6 @@ class FollowerNavigator(FormChangeMixin, GuardMixin):
             command = self._n_mode(t, pose, ranges, fired, packet.goal, previous_flag)
 
         v = float(np.clip(min(command[0], self._line_gap_speed(ranges)), -cfg.v_max, cfg.v_max))
-        if cfg.line_speed_max > 0.0 and self._in_line():  # no catching up faster than this in Line (navpassF)
-            v = min(v, cfg.line_speed_max)
         w = float(np.clip(command[1], -cfg.omega_max, cfg.omega_max))
         self._sweep_remember(t, pose, ranges, fired)
         if cfg.sweep_time > 0.0 and (st.flag not in (FLAG_NF, FLAG_FINAL) or self._in_line()):  # not the Triangle's N-f
