@@ -529,6 +529,23 @@ class NavigatorConfig:
         open_leader_strip, open_leader_ahead: > 0: the far-obstacle trigger of ``open_distance`` counts only echoes
             (placed on the sonar axis) more than open_leader_ahead [m] ahead of the leader estimate and less than
             open_leader_strip [m] beside its centre line: an obstacle in the leader's own way, not in the follower's.
+    Random family, the followers' side, round 2 (branch navpassF; docs "Random family: swept-body guard") [RECON]:
+        sweep_time: [s] > 0: the **swept-body guard** (``GuardMixin._sweep_filter``): outside the Triangle's N-f
+            (A-mode, N-s, N-r, Line) each echo nearer than ``sweep_range`` [m], placed on its sonar's axis and taken
+            as static, must stay outside the own body (half sizes ``sweep_half_length``, ``sweep_half_width`` [m],
+            grown by ``sweep_margin`` [m]) along the arc the command (v, omega) drives over sweep_time; otherwise
+            the nearest command (v and omega scaled by 1, 1/2, 1/4, 0) whose arc is clear is taken, (0, 0) if none.
+            0 = off. sweep_spread: each echo also at +- this fraction of the half cone off the axis (0 = axis only).
+            sweep_triangle: the guard also in the Triangle's N-f and F-mode, without the sonars that may see the
+            leader (the tracking set and those near its bearing: L's rear is 3.5 cm from F2's front corner by design).
+            sweep_memory: [s] > 0: the side sonars' (|phi| > 60 deg) echoes are also kept this long in the dead-reckoned
+            world frame and checked (a turn carries a neighbour seen beside into the Pioneer-1's blind 45-75 deg).
+            sweep_line_leader: in Line's N-f the guard leaves out the sonars that may see the Line leader (it drives
+            on at up to v_max, 0.15 m ahead of the front; ``_line_gap_speed`` keeps that gap).
+        Rules: sweep_time 1 s = one sonar cycle (7 x 40 ms) + braking from v_max at 0.3 m/s^2 (0.67 s), rounded up;
+        sweep_margin 0.03 m = 3 sigma of the 1 cm sonar noise; sweep_range 0.6 m: nothing farther from a sonar can be
+        reached in sweep_time at v_max; half sizes = the Pioneer-1 body (``robots.py``). Measured set (not defaults):
+        sweep_time 1, sweep_spread 0.5 (tuned over 0 / 0.5 / 1 on random worlds 0-49), sweep_memory 1 s.
     """
 
     # switches
@@ -718,6 +735,16 @@ class NavigatorConfig:
     follow_reverse_max: float = 0.0
     yield_turn_max: float = 0.05
     open_base: float = 0.0
+    # ---- navpassF: random family, 2 followers, F1-F2 contacts (docs "Random family: swept-body guard") ----
+    sweep_time: float = 0.0
+    sweep_margin: float = 0.03
+    sweep_range: float = 0.6
+    sweep_half_length: float = 0.225
+    sweep_half_width: float = 0.20
+    sweep_spread: float = 0.0
+    sweep_triangle: bool = False
+    sweep_memory: float = 0.0
+    sweep_line_leader: bool = False
 
     def __post_init__(self) -> None:
         positive = (
@@ -760,6 +787,7 @@ class NavigatorConfig:
             "leader_track_distance",
             "open_half_angle",
             "back_time",
+            "sweep_range", "sweep_half_length", "sweep_half_width",
         )
         non_negative = (
             "wait_time",
@@ -773,6 +801,7 @@ class NavigatorConfig:
             "guard_reverse", "open_leader_strip", "open_leader_ahead", "yield_speed", "yield_window", "yield_hold",
             "yield_half_angle", "follow_reverse_max", "yield_turn_max",
             "open_base",
+            "sweep_time", "sweep_margin", "sweep_spread", "sweep_memory",
             "fix_gate_extra",
             "static_echo_age",
             "leader_ramp_time",

@@ -30,6 +30,8 @@ class GuardMixin:
     positions: np.ndarray
     groups: SonarGroups
     _chain: bool
+    half_cone: float
+    _sweep_mem: list[tuple[float, np.ndarray]]
 
     def _static_echoes(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray,
                        previous_flag: int) -> np.ndarray:
@@ -171,3 +173,87 @@ class GuardMixin:
         stop = self.cfg.line_gap_stop + (self.cfg.chain_line_extra if self._chain else 0.0)  # navmulti2
         span = max(self.state.d_ref - stop, 1e-6)
         return self.cfg.v0 * max(0.0, (d - stop) / span)
+
+    def _sweep_clear(self, points: np.ndarray, v: float, w: float) -> bool:
+        """Whether the own body (``sweep_half_length`` x ``sweep_half_width`` [m] half sizes about the pose, grown by
+        ``sweep_margin`` [m]) stays off every point of ``points`` ((P, 2), body frame [m], taken as static) along the
+        arc of (v [m/s], omega [rad/s]) over ``sweep_time`` [s], checked at four instants; a point already within the
+        margin is checked against the bare body (the follower may still move away from it) [RECON, navpassF]."""
+        cfg = self.cfg
+        hl, hw = cfg.sweep_half_length + cfg.sweep_margin, cfg.sweep_half_width + cfg.sweep_margin
+        inside = (np.abs(points[:, 0]) < hl) & (np.abs(points[:, 1]) < hw)  # within the margin already: bare body
+        hl = np.where(inside, cfg.sweep_half_length, hl)
+        hw = np.where(inside, cfg.sweep_half_width, hw)
+        for frac in (0.25, 0.5, 0.75, 1.0):
+            tau = frac * cfg.sweep_time
+            th = w * tau
+            if abs(w) > 1e-9:
+                x, y = v / w * math.sin(th), v / w * (1.0 - math.cos(th))
+            else:
+                x, y = v * tau, 0.0
+            c, s = math.cos(th), math.sin(th)
+            dx, dy = points[:, 0] - x, points[:, 1] - y
+            px, py = c * dx + s * dy, -s * dx + c * dy
+            if np.any((np.abs(px) < hl) & (np.abs(py) < hw)):
+                return False
+        return True
+
+    def _sweep_remember(self, t: float, pose: np.ndarray, ranges: np.ndarray, fired: np.ndarray) -> None:
+        """Keep the side sonars' (|phi| > 60 deg) fresh echoes nearer than ``sweep_range`` [m] for ``sweep_memory`` [s],
+        on the sonar axis in the dead-reckoned world frame: a turn carries a neighbour seen beside into the blind
+        sector between the side and the 30 deg sonars (45-75 deg of a Pioneer-1) [RECON, navpassF]."""
+        cfg = self.cfg
+        if cfg.sweep_memory <= 0.0:
+            return
+        side = fired & (np.abs(self.angles) > math.radians(60.0)) & np.isfinite(ranges) & (ranges < cfg.sweep_range)
+        pts = echoes.echo_points(pose, ranges, side, self.angles, self.positions, math.inf)
+        self._sweep_mem = [(tk, p) for tk, p in self._sweep_mem if t - tk <= cfg.sweep_memory]
+        if side.any():
+            self._sweep_mem.append((t, pts[side]))
+
+    def _sweep_memory_points(self, pose: np.ndarray) -> np.ndarray:
+        """(P, 2) the remembered side echoes (:meth:`_sweep_remember`) in the body frame of ``pose`` [m]."""
+        if not self._sweep_mem:
+            return np.zeros((0, 2))
+        world = np.concatenate([p for _, p in self._sweep_mem]) - np.asarray(pose, dtype=np.float64)[:2]
+        c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
+        return np.stack([c * world[:, 0] + s * world[:, 1], -s * world[:, 0] + c * world[:, 1]], axis=1)
+
+    def _sweep_filter(self, v: float, w: float, ranges: np.ndarray,
+                      skip: np.ndarray | None = None, pose: np.ndarray | None = None) -> tuple[float, float]:
+        """The swept-body guard (``sweep_time`` > 0) [RECON, navpassF]: (v [m/s], omega [rad/s]) when the arc it drives
+        over ``sweep_time`` keeps the body off every echo nearer than ``sweep_range`` [m] (on its sonar's axis and, with
+        ``sweep_spread`` > 0, at that fraction of the half cone either side; sonars in ``skip`` left out; with ``pose``
+        also the remembered side echoes of :meth:`_sweep_remember`; taken as static: a neighbour that stops or a robot
+        beside that the turn would sweep a corner into); otherwise the nearest command with v and omega scaled by 1,
+        1/2, 1/4 or 0 whose arc is clear (least total scaling first, a kept turn before a kept speed), (0, 0) when none
+        is. Unchanged when the guard is off or nothing is near."""
+        cfg = self.cfg
+        if cfg.sweep_time <= 0.0:
+            return v, w
+        near = np.isfinite(ranges) & (ranges < cfg.sweep_range)
+        if skip is not None:
+            near &= ~skip
+        mem = self._sweep_memory_points(pose) if pose is not None else np.zeros((0, 2))
+        if not near.any() and mem.shape[0] == 0:
+            return v, w
+        r = ranges[near]
+        spread = cfg.sweep_spread * self.half_cone
+        offsets = (0.0,) if spread <= 0.0 else (0.0, -spread, spread)
+        ang = np.concatenate([self.angles[near] + k for k in offsets])
+        pos = np.concatenate([self.positions[near]] * len(offsets))
+        rr = np.concatenate([r] * len(offsets))
+        points = np.concatenate([pos + rr[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1), mem])
+        if self._sweep_clear(points, v, w):
+            return v, w
+        for sv, sw in _SWEEP_SCALES:
+            if self._sweep_clear(points, sv * v, sw * w):
+                return sv * v, sw * w
+        return 0.0, 0.0
+
+
+# (speed scale, turn scale) of the swept-body guard's fall-backs, least total scaling first, a kept turn first
+_SWEEP_SCALES = sorted(
+    ((sv, sw) for sv in (1.0, 0.5, 0.25, 0.0) for sw in (1.0, 0.5, 0.25, 0.0) if (sv, sw) != (1.0, 1.0)),
+    key=lambda p: (2.0 - p[0] - p[1], -p[1]),
+)
