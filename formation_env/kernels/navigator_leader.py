@@ -38,6 +38,19 @@ import numpy as np
 
 from formation_env.kernels import jit, parallel_jit, prange
 from formation_env.kernels.navigator_sonar import wrap
+from formation_env.policies.navigator.config import (  # the mode flags' one home
+    FLAG_BACK,
+    FLAG_FINAL,
+    FLAG_FRONT,
+    FLAG_FRONT_LEFT,
+    FLAG_FRONT_RIGHT,
+    FLAG_LEFT,
+    FLAG_LEFT_FRONT_RIGHT,
+    FLAG_LEFT_RIGHT,
+    FLAG_NF,
+    FLAG_NS,
+    FLAG_RIGHT,
+)
 
 CFG_FIELDS = (
     "v0",  # normal speed [m/s]
@@ -58,18 +71,6 @@ CFG_FIELDS = (
     "side_tie",  # |mean detection bearing| / goal error above which the free side is decided [rad] (5 deg)
 )
 """Columns of the per-robot configuration row passed to :func:`leader_step`."""
-
-FLAG_NS = 19
-FLAG_NF = 20
-FLAG_RIGHT = 21
-FLAG_FRONT = 22
-FLAG_FRONT_RIGHT = 23
-FLAG_LEFT = 24
-FLAG_LEFT_RIGHT = 25
-FLAG_FRONT_LEFT = 26
-FLAG_LEFT_FRONT_RIGHT = 27
-FLAG_BACK = 28
-FLAG_FINAL = 29
 
 GROUP_LEFT, GROUP_FRONT, GROUP_RIGHT = 4, 2, 1
 """Bits of the per-sonar group code (``avoidance.sonar_groups``)."""
