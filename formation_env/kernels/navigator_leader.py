@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from formation_env.kernels import jit, parallel_jit, prange
-from formation_env.kernels.navigator_sonar import wrap
+from formation_env.kernels.navigator_sonar import classify_kernel, wrap
 from formation_env.policies.navigator.config import (  # the mode flags' one home
     FLAG_BACK,
     FLAG_FINAL,
@@ -105,41 +105,19 @@ def numpy_sum(a: np.ndarray, n: int) -> float:
     return res
 
 
+_CODE_FLAG = np.array([FLAG_LEFT_RIGHT, FLAG_RIGHT, FLAG_FRONT, FLAG_FRONT_RIGHT, FLAG_LEFT, FLAG_LEFT_RIGHT,
+                       FLAG_FRONT_LEFT, FLAG_LEFT_FRONT_RIGHT, FLAG_BACK], dtype=np.int64)
+"""``classify_kernel``'s code (4 left + 2 front + 1 right, 8 = Back) -> sub-mode flag (``avoidance._CLASSES``)."""
+
+
 @jit
 def _classify(detected: np.ndarray, groups: np.ndarray, ranges: np.ndarray, n: int, back_distance: float) -> int:
-    """The sub-mode flag of ``avoidance.classify`` (-1: nothing detected)."""
-    any_hit = False
-    back = False
-    code = 0
-    for s in range(n):
-        if detected[s]:
-            any_hit = True
-            g = groups[s]
-            if g & GROUP_FRONT:
-                code |= 2
-                if ranges[s] < back_distance:
-                    back = True
-            if g & GROUP_LEFT:
-                code |= 4
-            if g & GROUP_RIGHT:
-                code |= 1
-    if not any_hit:
-        return -1
-    if back:
-        return FLAG_BACK
-    if code == 2:
-        return FLAG_FRONT
-    if code == 4:
-        return FLAG_LEFT
-    if code == 1:
-        return FLAG_RIGHT
-    if code == 6:
-        return FLAG_FRONT_LEFT
-    if code == 3:
-        return FLAG_FRONT_RIGHT
-    if code == 7:
-        return FLAG_LEFT_FRONT_RIGHT
-    return FLAG_LEFT_RIGHT  # code 5
+    """The sub-mode flag of ``avoidance.classify`` (-1: nothing detected), through the followers' own
+    :func:`~formation_env.kernels.navigator_sonar.classify_kernel` on the group bits."""
+    g = groups[:n]
+    code = classify_kernel(detected[:n], (g & GROUP_LEFT) != 0, (g & GROUP_FRONT) != 0, (g & GROUP_RIGHT) != 0,
+                           ranges[:n], back_distance)
+    return -1 if code < 0 else _CODE_FLAG[code]
 
 
 @jit

@@ -49,6 +49,22 @@ def is_batchable(policy: Any) -> bool:
     return type(policy) in (CartesianPolicy, LPsiPolicy, TrajectoryLeaderPolicy)
 
 
+def batched_robots(owner: str, params: Any, policies: Mapping[int, Any], num_worlds: int
+                   ) -> tuple[np.ndarray, list[str], int]:
+    """The sorted robot indices, their agent names and the world count of a batched scripted policy.
+
+    Raises:
+        ConfigError: a robot index outside the scenario or ``num_worlds`` < 1 (the message names ``owner``).
+    """
+    for i in policies:
+        if not 0 <= int(i) < params.n_robots:
+            raise ConfigError(f"{owner}: robot index {i} outside 0..{params.n_robots - 1}")
+    if int(num_worlds) < 1:
+        raise ConfigError(f"{owner} num_worlds must be >= 1, got {num_worlds!r}")
+    robots = np.array(sorted(int(i) for i in policies), dtype=np.int64)
+    return robots, [params.agents[i] for i in robots], int(num_worlds)
+
+
 def _config_row(policy: CartesianPolicy | LPsiPolicy | TrajectoryLeaderPolicy, dt: float) -> np.ndarray:
     """The kernel's settings row (:data:`~formation_env.kernels.recker_laws.CFG_FIELDS`) of a policy."""
     row = np.zeros(len(recker_laws.CFG_FIELDS))
@@ -101,14 +117,8 @@ class BatchedReckerLaws:
                 raise ConfigError(
                     f"BatchedReckerLaws runs {BATCHED_POLICY_NAMES} policies; robot {i} has {type(pol).__name__}"
                 )
-            if not 0 <= int(i) < params.n_robots:
-                raise ConfigError(f"BatchedReckerLaws: robot index {i} outside 0..{params.n_robots - 1}")
-        if int(num_worlds) < 1:
-            raise ConfigError(f"BatchedReckerLaws num_worlds must be >= 1, got {num_worlds!r}")
+        self.robots, self.agents, self.num_worlds = batched_robots("BatchedReckerLaws", params, policies, num_worlds)
         self.params = params
-        self.num_worlds = int(num_worlds)
-        self.robots = np.array(sorted(int(i) for i in policies), dtype=np.int64)
-        self.agents = [params.agents[i] for i in self.robots]
         self.laws = [policies[int(i)].name for i in self.robots]
         self.cfg = np.ascontiguousarray(np.stack([_config_row(policies[int(i)], params.dt) for i in self.robots])
                                         if len(self.robots) else np.zeros((0, len(recker_laws.CFG_FIELDS))))

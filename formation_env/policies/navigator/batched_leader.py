@@ -34,6 +34,7 @@ import numpy as np
 
 from formation_env.errors import ConfigError
 from formation_env.kernels import navigator_leader as kernel
+from formation_env.policies.batched import batched_robots
 from formation_env.policies.navigator import avoidance
 from formation_env.policies.navigator.config import MODE_NAMES, NavigatorConfig
 from formation_env.policies.navigator.policy import NavigatorLeaderPolicy
@@ -136,16 +137,11 @@ class BatchedLeaderNavigator:
     """
 
     def __init__(self, params: Any, policies: Mapping[int, Any], num_worlds: int) -> None:
-        for i, pol in policies.items():
-            if not 0 <= int(i) < params.n_robots:
-                raise ConfigError(f"BatchedLeaderNavigator: robot index {i} outside 0..{params.n_robots - 1}")
-            require_batchable(pol, params.agents[int(i)])
-        if int(num_worlds) < 1:
-            raise ConfigError(f"BatchedLeaderNavigator num_worlds must be >= 1, got {num_worlds!r}")
+        self.robots, self.agents, self.num_worlds = batched_robots("BatchedLeaderNavigator", params, policies,
+                                                                   num_worlds)
+        for i in self.robots:
+            require_batchable(policies[int(i)], params.agents[int(i)])
         self.params = params
-        self.num_worlds = int(num_worlds)
-        self.robots = np.array(sorted(int(i) for i in policies), dtype=np.int64)
-        self.agents = [params.agents[i] for i in self.robots]
         k = len(self.robots)
         width = max([params.models[i].n_sonars for i in self.robots] + [1])
         self.n_sonars = np.array([params.models[i].n_sonars for i in self.robots], dtype=np.int64)
